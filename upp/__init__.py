@@ -1,0 +1,1 @@
+"""upp: visual-prompt-guided unified pushing policy."""

@@ -1,0 +1,45 @@
+"""Names and shapes shared by the simulator, the dataset, the policy and the export.
+
+One place for the keys so that env observations, dataset columns and training batches agree
+(they are the LeRobot v3 feature keys of DESIGN.md).
+
+Environment observation (``PushEnv.reset/step``), one time step, numpy:
+    IMAGE_TABLE  (H, W, 3) uint8        table camera (default 240 x 320)
+    IMAGE_WRIST  (H, W, 3) uint8        wrist camera
+    STATE        (7,) float32           EE pose [x, y, z, qw, qx, qy, qz], m, world frame
+
+Training / inference batch (torch, B = batch, T_obs past steps ending at the current one):
+    IMAGE_TABLE  (B, T_obs, 3, H, W) uint8
+    IMAGE_WRIST  (B, T_obs, 3, H, W) uint8
+    STATE        (B, T_obs, 7) float32
+    ENV_STATE    (B, T_obs, MAX_OBJECTS * 4) float32  per object [x_m, y_m, theta_rad, present]
+    GOAL         (B, 8) float32         prompt goal vector (upp.prompt), the null goal allowed
+    GOAL_IMAGE   (B, 3, H, W) uint8     goal-image conditioning (an episode's last table frame)
+    ACTION       (B, T_pred, 7) float32 actions a_t .. a_{t+T_pred-1}; a_t is the pose commanded
+                                        after observing o_t (robot units, same form as STATE)
+    ACTION_IS_PAD (B, T_pred) bool      True where the window ran past the episode's end
+    TASK_INDEX   (B,) int64             index into upp.prompt.TASKS
+
+Images stay uint8 until the policy converts them (``/ 255``) on its device.
+"""
+
+from __future__ import annotations
+
+IMAGE_TABLE = "observation.images.table"
+IMAGE_WRIST = "observation.images.wrist"
+CAMERAS: tuple[str, ...] = (IMAGE_TABLE, IMAGE_WRIST)
+STATE = "observation.state"
+ENV_STATE = "observation.environment_state"
+PROMPT = "observation.prompt"  # dataset column: [u1x, u1y, u2x, u2y] pixels on the table image
+GOAL = "goal"
+GOAL_IMAGE = "observation.images.goal"
+ACTION = "action"
+ACTION_IS_PAD = "action_is_pad"
+TASK_INDEX = "task_index"
+
+STATE_DIM = 7
+ACTION_DIM = 7
+MAX_OBJECTS = 6
+OBJECT_FEATURES = 4  # x_m, y_m, theta_rad, present
+ENV_STATE_DIM = MAX_OBJECTS * OBJECT_FEATURES
+FPS = 10

@@ -1,0 +1,31 @@
+# Root config of `upp-train`. Print the composed config with `upp-train --cfg job`.
+# Main ablation (one line):
+#   upp-train -m model/objective=flow_matching,diffusion model/conditioning=prompt,goal_image data.tasks=all,displacement
+defaults:
+  - _self_
+  - paths: default
+  - data: synthetic
+  - model: default
+  - optim: adamw
+  - trainer: default
+  - logger: wandb
+  - callbacks: default
+  - hydra: default
+  - experiment: null
+  - debug: null
+
+task_name: train
+tags: []
+seed: 0
+# Checkpoint to resume from (exact resume: weights, EMA, optimizer, scheduler, step, RNG state).
+ckpt_path: null
+# Metric that checkpointing and early stopping watch; named once here, interpolated elsewhere.
+monitor: val/loss
+
+# Time and image shapes shared by data and model (DESIGN.md: T_obs=2, T_pred=16, T_exec=8, 320x240).
+shape:
+  n_obs_steps: 2
+  horizon: 16
+  n_action_steps: 8
+  image_height: 240
+  image_width: 320

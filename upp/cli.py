@@ -1,0 +1,73 @@
+"""Console entry points: thin ``@hydra.main`` wrappers around plain functions that tests call.
+
+The configs live in the repository's top-level ``conf/`` (install with ``pip install -e .``);
+``UPP_CONFIG_DIR`` points the entry points at another copy of it.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig
+
+CONFIG_DIR = os.environ.get("UPP_CONFIG_DIR", str(Path(__file__).resolve().parent.parent / "conf"))
+
+
+def _check_config_dir() -> None:
+    if not Path(CONFIG_DIR, "train.yaml").is_file():
+        raise SystemExit(
+            f"upp: no Hydra configs at {CONFIG_DIR!r}; install from a checkout with `pip install -e .` "
+            "or set UPP_CONFIG_DIR to the project's conf/ folder"
+        )
+
+
+@hydra.main(config_path=CONFIG_DIR, config_name="train", version_base="1.3")
+def _train(cfg: DictConfig) -> float | None:
+    from upp.train import train
+
+    metrics = train(cfg)
+    value = metrics.get(cfg.monitor)
+    return None if value is None else float(value)  # for Hydra sweepers
+
+
+@hydra.main(config_path=CONFIG_DIR, config_name="collect", version_base="1.3")
+def _collect(cfg: DictConfig) -> None:
+    from upp.data.collect import collect
+
+    collect(cfg)
+
+
+@hydra.main(config_path=CONFIG_DIR, config_name="eval", version_base="1.3")
+def _eval(cfg: DictConfig) -> None:
+    from upp.eval.run import evaluate
+
+    evaluate(cfg)
+
+
+@hydra.main(config_path=CONFIG_DIR, config_name="export", version_base="1.3")
+def _export(cfg: DictConfig) -> None:
+    from upp.export import export_from_config
+
+    export_from_config(cfg)
+
+
+def train_main() -> None:
+    _check_config_dir()
+    _train()
+
+
+def collect_main() -> None:
+    _check_config_dir()
+    _collect()
+
+
+def eval_main() -> None:
+    _check_config_dir()
+    _eval()
+
+
+def export_main() -> None:
+    _check_config_dir()
+    _export()

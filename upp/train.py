@@ -1,0 +1,70 @@
+"""``train(cfg)``: compose data, policy, trainer, loggers and callbacks from a Hydra config and fit.
+
+The console entry ``upp-train`` (``upp.cli.train_main``) only adds ``@hydra.main``; tests call
+:func:`train` on the real composed config, shrunk with overrides.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from upp.checkpoint import AtomicCheckpointIO
+from upp.lit import PolicyModule
+
+log = logging.getLogger(__name__)
+
+
+def instantiate_dict(cfg: DictConfig | None, what: str) -> list[Any]:
+    """Instantiate every ``_target_`` entry of a name -> config mapping (loggers, callbacks)."""
+    if cfg is None:
+        return []
+    if not isinstance(cfg, DictConfig):
+        raise TypeError(f"{what} config must be a mapping of name -> config, got {type(cfg).__name__}")
+    return [instantiate(c) for c in cfg.values() if isinstance(c, DictConfig) and "_target_" in c]
+
+
+def build_module(cfg: DictConfig, datamodule: L.LightningDataModule | None = None) -> PolicyModule:
+    """Policy from ``cfg.model`` (normalized with the data's statistics) wrapped in a PolicyModule."""
+    policy = instantiate(cfg.model)
+    if datamodule is not None:
+        datamodule.setup("fit")
+        policy.set_normalization(datamodule.stats)
+    return PolicyModule(
+        policy,
+        optimizer=instantiate(cfg.optim.optimizer),
+        scheduler=instantiate(cfg.optim.scheduler) if cfg.optim.get("scheduler") is not None else None,
+        backbone_lr_scale=cfg.optim.backbone_lr_scale,
+        ema=OmegaConf.to_container(cfg.optim.ema, resolve=True),
+        seed=cfg.seed,
+    )
+
+
+def train(cfg: DictConfig) -> dict[str, Any]:
+    """Fit a policy as ``cfg`` says; returns the final metrics and the checkpoint paths."""
+    L.seed_everything(cfg.seed, workers=True)
+    datamodule = instantiate(cfg.data)
+    module = build_module(cfg, datamodule)
+    loggers = instantiate_dict(cfg.get("logger"), "logger")
+    callbacks = instantiate_dict(cfg.get("callbacks"), "callbacks")
+    trainer: L.Trainer = instantiate(
+        cfg.trainer, logger=loggers or False, callbacks=callbacks, plugins=[AtomicCheckpointIO()]
+    )
+    hparams = OmegaConf.to_container(cfg, resolve=True)
+    for logger in trainer.loggers:
+        logger.log_hyperparams(hparams)
+    log.info("training %s", type(module.policy).__name__)
+    trainer.fit(module, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
+    metrics: dict[str, Any] = {k: float(v) for k, v in trainer.callback_metrics.items()}
+    ckpt = trainer.checkpoint_callback
+    if ckpt is not None:
+        metrics["best_checkpoint"] = ckpt.best_model_path or None
+        last = Path(ckpt.dirpath or ".") / "last.ckpt"
+        metrics["last_checkpoint"] = str(last) if last.exists() else None
+    metrics["global_step"] = trainer.global_step
+    return metrics

@@ -1,0 +1,1 @@
+"""Evaluation: rollouts in PushEnv, suites, metrics with confidence intervals, Lightning callbacks."""

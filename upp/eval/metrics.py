@@ -37,7 +37,9 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> Rat
     denom = 1.0 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return Rate(successes, n, max(0.0, centre - half), min(1.0, centre + half))
+    low = 0.0 if successes == 0 else max(0.0, centre - half)
+    high = 1.0 if successes == n else min(1.0, centre + half)
+    return Rate(successes, n, low, high)
 
 
 def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:

@@ -1,3 +1,4 @@
+import itertools
 import math
 
 import pytest
@@ -20,7 +21,7 @@ def test_warmup_then_cosine_schedule_values():
     assert lrs[10] == pytest.approx(1.0)
     assert lrs[60] == pytest.approx(0.5 * (1 + math.cos(math.pi * 0.5)))
     assert lrs[-1] < 1e-3
-    assert all(a >= b for a, b in zip(lrs[10:], lrs[11:], strict=False))
+    assert all(a >= b for a, b in itertools.pairwise(lrs[10:]))
 
 
 def test_schedule_rejects_bad_arguments():

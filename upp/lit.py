@@ -153,8 +153,12 @@ class PolicyModule(L.LightningModule):
         optimizer = self.optimizer_factory(params=param_groups)
         if self.scheduler_factory is None:
             return {"optimizer": optimizer}
-        total = int(self.trainer.estimated_stepping_batches)
-        scheduler = self.scheduler_factory(optimizer=optimizer, total_steps=max(1, total))
+        # The schedule's length comes from the config when it gives one (so a run resumed with a
+        # different stopping point keeps its schedule), else from what the trainer will run.
+        total = getattr(self.scheduler_factory, "keywords", {}).get("total_steps")
+        if total is None or total <= 0:
+            total = max(1, int(self.trainer.estimated_stepping_batches))
+        scheduler = self.scheduler_factory(optimizer=optimizer, total_steps=int(total))
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}
 
     # ------------------------------------------------------------ checkpoints

@@ -11,6 +11,8 @@ scheduler:
   _partial_: true
   warmup_steps: 1000
   min_lr_ratio: 0.0
+  # Schedule length; <= 0 (e.g. max_steps=-1 with max_epochs) means "what the trainer will run".
+  total_steps: ${trainer.max_steps}
 backbone_lr_scale: 0.1
 ema:
   enabled: true

@@ -1,0 +1,106 @@
+"""Every option of every config group composes, and what it configures can be built."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from hydra.utils import get_class, instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from tests.conftest import CONF_DIR
+from tests.hydra_utils import compose_config
+
+# group -> the root config that selects it. A new group on disk without an entry here fails the test.
+GROUP_ROOTS = {
+    "callbacks": "train",
+    "data": "train",
+    "debug": "train",
+    "experiment": "train",
+    "hydra/launcher": "train",
+    "logger": "train",
+    "model": "train",
+    "model/conditioning": "train",
+    "model/denoiser": "train",
+    "model/encoder": "train",
+    "model/objective": "train",
+    "optim": "train",
+    "paths": "train",
+    "trainer": "train",
+    "env": "collect",
+    "collect": "collect",
+    "eval/suite": "eval",
+}
+# Groups that are not real defaults-list groups of a root (hydra's own run-dir settings).
+NOT_GROUPS = {"hydra"}
+NEEDS_GPU = {("trainer", "gpu"), ("trainer", "ddp")}
+
+
+def _options() -> list[tuple[str, str]]:
+    found = []
+    for yaml in sorted(CONF_DIR.rglob("*.yaml")):
+        rel = yaml.relative_to(CONF_DIR)
+        if len(rel.parts) == 1:
+            continue  # a root config
+        group = str(rel.parent)
+        if group in NOT_GROUPS:
+            continue
+        found.append((group, yaml.stem))
+    return found
+
+
+OPTIONS = _options()
+
+
+def test_every_group_on_disk_is_tested():
+    groups = {g for g, _ in OPTIONS}
+    missing = sorted(groups - set(GROUP_ROOTS))
+    assert not missing, f"add these config groups to GROUP_ROOTS: {missing}"
+
+
+def _node(cfg: DictConfig, group: str) -> object:
+    path = group.replace("/", ".")
+    if group.startswith("model/"):
+        return cfg.model  # sub-groups of the model are only meaningful in the whole policy
+    return OmegaConf.select(cfg, path)
+
+
+@pytest.mark.parametrize(("group", "option"), OPTIONS, ids=[f"{g}={o}" for g, o in OPTIONS])
+def test_option_composes_and_instantiates(group: str, option: str, tmp_path: Path):
+    root = GROUP_ROOTS[group]
+    if not (CONF_DIR / f"{root}.yaml").exists():
+        pytest.fail(f"root config {root}.yaml is missing")
+    if group == "hydra/launcher":
+        cfg = compose_config(root, [f"hydra/launcher={option}"], output_dir=tmp_path)
+        get_class(cfg.hydra.launcher._target_)
+        return
+    cfg = compose_config(root, [f"{group}={option}"], output_dir=tmp_path)
+    OmegaConf.resolve(cfg)  # every interpolation resolves
+    if group in ("experiment", "debug"):
+        return  # presets only override other groups, which are tested on their own and end-to-end
+    node = _node(cfg, group)
+    if (group, option) in NEEDS_GPU and not torch.cuda.is_available():
+        get_class(node._target_)
+        return
+    if group == "trainer":
+        instantiate(node, logger=False, enable_checkpointing=False)
+        return
+    if isinstance(node, DictConfig) and "_target_" in node:
+        instantiate(node)
+    elif isinstance(node, DictConfig):
+        for child in node.values():
+            if isinstance(child, DictConfig) and "_target_" in child:
+                instantiate(child)
+
+
+def test_upp_train_cfg_job_prints_the_composed_config():
+    """The console entry point itself: `upp-train --cfg job` prints YAML and exits 0."""
+    exe = Path(sys.executable).with_name("upp-train")
+    assert exe.exists(), f"console script missing next to {sys.executable}: pip install -e ."
+    out = subprocess.run([str(exe), "--cfg", "job"], capture_output=True, text=True, timeout=120, check=True)
+    cfg = OmegaConf.create(out.stdout)
+    assert cfg.shape.horizon == 16 and cfg.shape.n_obs_steps == 2
+    assert "_target_" in cfg.model and "_target_" in cfg.data

@@ -1,0 +1,145 @@
+"""One evaluation episode per reset: ``EvalEnv`` wraps a PushEnv for the rollout runner.
+
+The runner tells each env slot which episode to run next through the ``next_episode`` attribute
+(gymnasium vector envs set attributes per slot); on reset the wrapper builds that episode's scene
+from the evaluation seed stream, adds the goal (prompt vector or goal image) to the observation,
+and when the episode ends leaves a JSON-able record in ``last_record`` (with an mp4 of the table
+camera, prompt drawn, when asked).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from upp import keys
+from upp.prompt import GOAL_DIM
+
+GoalImageFn = Callable[[Any, dict[str, Any]], np.ndarray]
+"""(PushEnv after reset, reset info) -> goal image (H, W, 3) uint8 (see upp.eval.goal_image)."""
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """Which episode to run: a scene preset (e.g. ``table1/grouping``), an evaluation seed, the
+    prompt source (``human`` or ``vlm``), and whether to record a video."""
+
+    setting: str
+    seed: int
+    prompt_kind: str = "human"
+    record_video: bool = False
+
+    def __post_init__(self) -> None:
+        if self.prompt_kind not in ("human", "vlm"):
+            raise ValueError(f"prompt_kind must be one of ['human', 'vlm'], got {self.prompt_kind!r}")
+
+
+class EvalEnv(gym.Wrapper):
+    """Runs ``next_episode`` at every reset and records the outcome.
+
+    Args:
+        env: the PushEnv.
+        conditioning: ``prompt`` (adds ``GOAL``), ``goal_image`` (adds ``GOAL_IMAGE``) or ``none``.
+        goal_image_fn: makes the goal image for ``goal_image`` conditioning.
+        video_dir: where episode videos go.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        conditioning: str = "prompt",
+        goal_image_fn: GoalImageFn | None = None,
+        video_dir: str | Path | None = None,
+    ) -> None:
+        super().__init__(env)
+        if conditioning not in ("prompt", "goal_image", "none"):
+            raise ValueError(
+                f"conditioning must be one of ['prompt', 'goal_image', 'none'], got {conditioning!r}"
+            )
+        if conditioning == "goal_image" and goal_image_fn is None:
+            raise ValueError("goal_image conditioning needs a goal_image_fn")
+        self.conditioning = conditioning
+        self.goal_image_fn = goal_image_fn
+        self.video_dir = Path(video_dir) if video_dir is not None else None
+        spaces = dict(env.observation_space.spaces)
+        spaces[keys.GOAL] = gym.spaces.Box(-1.0, 1.0, (GOAL_DIM,), np.float32)
+        table = env.observation_space[keys.IMAGE_TABLE]
+        spaces[keys.GOAL_IMAGE] = gym.spaces.Box(0, 255, table.shape, np.uint8)
+        self.observation_space = gym.spaces.Dict(spaces)
+        self.next_episode: EpisodeSpec | None = None
+        self.last_record: dict[str, Any] | None = None
+        self._episode: EpisodeSpec | None = None
+        self._goal: dict[str, np.ndarray] = {}
+        self._frames: list[np.ndarray] = []
+        self._ee_path: list[np.ndarray] = []
+        self._done = False
+        self._ticks = 0
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        from upp.sim.scenes import scene_sampler
+
+        spec = self.next_episode
+        if spec is None:
+            raise RuntimeError("EvalEnv.reset needs next_episode to be set to an EpisodeSpec")
+        scene = scene_sampler(spec.setting, split="eval").sample(spec.seed)
+        obs, info = self.env.reset(seed=spec.seed, options={"scene": scene, "prompt_kind": spec.prompt_kind})
+        self._episode, self._done, self._ticks, self.last_record = spec, False, 0, None
+        table = obs[keys.IMAGE_TABLE]
+        self._goal = {
+            keys.GOAL: info["prompt"].goal_vector(),
+            keys.GOAL_IMAGE: (
+                self.goal_image_fn(self.env.unwrapped, info)
+                if self.conditioning == "goal_image"
+                else np.zeros_like(table)
+            ),
+        }
+        self._frames = [table.copy()] if spec.record_video else []
+        self._ee_path = [np.asarray(obs[keys.STATE][:3]).copy()]
+        self._prompt = info["prompt"]
+        return {**obs, **self._goal}, info
+
+    def step(self, action: np.ndarray):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if self._done:  # an idle slot being held in place; nothing to record
+            return {**obs, **self._goal}, reward, terminated, truncated, info
+        self._ticks += 1
+        self._ee_path.append(np.asarray(obs[keys.STATE][:3]).copy())
+        if self._episode is not None and self._episode.record_video:
+            self._frames.append(obs[keys.IMAGE_TABLE].copy())
+        if terminated or truncated:
+            self._done = True
+            self.last_record = self._record(info, truncated)
+        return {**obs, **self._goal}, reward, terminated, truncated, info
+
+    def _record(self, info: dict[str, Any], truncated: bool) -> dict[str, Any]:
+        assert self._episode is not None
+        p = self._prompt
+        record: dict[str, Any] = {
+            **asdict(self._episode),
+            "task": p.task,
+            "prompt": {
+                "u1_px": list(map(float, p.u1)),
+                "u2_px": list(map(float, p.u2)),
+                "image_size": list(p.image_size),
+            },
+            "success": bool(info["success"]),
+            "failure": str(info.get("failure", ""))
+            or ("timeout" if truncated and not info["success"] else ""),
+            "errors": {k: float(v) for k, v in info["errors"].items()},
+            "length": self._ticks,
+            "video": None,
+        }
+        if self._frames and self.video_dir is not None:
+            from upp.viz import write_episode_video
+
+            name = f"{self._episode.setting.replace('/', '_')}_seed{self._episode.seed}.mp4"
+            path = self.video_dir / name
+            write_episode_video(self._frames, path, prompt=p, success=record["success"])
+            record["video"] = str(path)
+        self._frames = []
+        return record

@@ -36,3 +36,33 @@ class AtomicCheckpointIO(TorchCheckpointIO):
         if storage_options is not None:
             raise TypeError(f"AtomicCheckpointIO takes no storage_options, got {storage_options!r}")
         atomic_torch_save(checkpoint, path)
+
+
+def load_policy(
+    path: str | os.PathLike, use_ema: bool = True, map_location: str | torch.device = "cpu"
+) -> tuple[torch.nn.Module, dict[str, Any]]:
+    """Rebuild the policy saved in a ``upp-train`` checkpoint: ``(policy, run_config)``.
+
+    The policy is built from the run config stored in the checkpoint and loaded with the EMA
+    weights (``use_ema``) or the raw training weights; normalization statistics come with them.
+    Returned in eval mode.
+    """
+    from hydra.utils import instantiate
+    from omegaconf import OmegaConf
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist")
+    ckpt = torch.load(path, map_location=map_location, weights_only=False)
+    if "upp_config" not in ckpt or "state_dict" not in ckpt:
+        raise ValueError(f"{str(path)!r} is not a upp-train checkpoint (no 'upp_config' / 'state_dict')")
+    cfg = OmegaConf.create(ckpt["upp_config"])
+    policy = instantiate(cfg.model)
+    prefix = "ema.module." if use_ema else "policy."
+    state = {k[len(prefix) :]: v for k, v in ckpt["state_dict"].items() if k.startswith(prefix)}
+    if not state:
+        raise ValueError(
+            f"{str(path)!r} has no weights under {prefix!r} (EMA disabled in training? use_ema=False)"
+        )
+    policy.load_state_dict(state)
+    return policy.eval(), ckpt["upp_config"]

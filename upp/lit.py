@@ -87,6 +87,8 @@ class PolicyModule(L.LightningModule):
         backbone_lr_scale: learning-rate factor of the image backbone (paper: 0.1).
         ema: ``{"enabled": bool, "max_decay": float}``.
         seed: base seed for deterministic validation noise.
+        config: the composed run config, saved in every checkpoint so that evaluation and export
+            can rebuild the policy from the checkpoint alone (``upp.checkpoint.load_policy``).
     """
 
     def __init__(
@@ -97,6 +99,7 @@ class PolicyModule(L.LightningModule):
         backbone_lr_scale: float = 0.1,
         ema: dict[str, Any] | None = None,
         seed: int = 0,
+        config: dict[str, Any] | None = None,
     ) -> None:
         super().__init__()
         if backbone_lr_scale < 0:
@@ -108,6 +111,7 @@ class PolicyModule(L.LightningModule):
         ema = dict(ema or {})
         self.ema = EMA(policy, float(ema.get("max_decay", 0.999))) if ema.get("enabled", True) else None
         self.seed = seed
+        self.config = config
         self._restored_rng: dict[str, Any] | None = None
 
     @property
@@ -163,6 +167,8 @@ class PolicyModule(L.LightningModule):
 
     # ------------------------------------------------------------ checkpoints
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        if self.config is not None:
+            checkpoint["upp_config"] = self.config
         checkpoint["upp_rng"] = {
             "torch": torch.get_rng_state(),
             "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],

@@ -29,6 +29,13 @@ def instantiate_dict(cfg: DictConfig | None, what: str) -> list[Any]:
     return [instantiate(c) for c in cfg.values() if isinstance(c, DictConfig) and "_target_" in c]
 
 
+def run_config(cfg: DictConfig) -> dict[str, Any]:
+    """The resolved run config without Hydra's own node (what checkpoints and loggers keep)."""
+    container = OmegaConf.to_container(cfg, resolve=True)
+    container.pop("hydra", None)
+    return container
+
+
 def build_module(cfg: DictConfig, datamodule: L.LightningDataModule | None = None) -> PolicyModule:
     """Policy from ``cfg.model`` (normalized with the data's statistics) wrapped in a PolicyModule."""
     policy = instantiate(cfg.model)
@@ -42,6 +49,7 @@ def build_module(cfg: DictConfig, datamodule: L.LightningDataModule | None = Non
         backbone_lr_scale=cfg.optim.backbone_lr_scale,
         ema=OmegaConf.to_container(cfg.optim.ema, resolve=True),
         seed=cfg.seed,
+        config=run_config(cfg),
     )
 
 
@@ -55,7 +63,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     trainer: L.Trainer = instantiate(
         cfg.trainer, logger=loggers or False, callbacks=callbacks, plugins=[AtomicCheckpointIO()]
     )
-    hparams = OmegaConf.to_container(cfg, resolve=True)
+    hparams = run_config(cfg)
     for logger in trainer.loggers:
         logger.log_hyperparams(hparams)
     log.info("training %s", type(module.policy).__name__)

@@ -1,0 +1,12 @@
+# Lighter: one ImageNet ResNet18 shared by both cameras, spatial-softmax keypoints.
+# Weights come only from encoder.backbone.weights_path or the local torch hub cache (never
+# downloaded); if absent the trunk is randomly initialised with GroupNorm (weights_required=false)
+# and Policy.describe()["weights_source"] says which was used.
+_target_: upp.models.image_encoder.CameraEncoder
+num_keypoints: 32
+backbone:
+  _target_: upp.models.backbones.ResNetTrunk
+  arch: resnet18
+  weights: imagenet
+  weights_path: null
+  weights_required: false

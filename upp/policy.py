@@ -1,0 +1,321 @@
+"""The unified pushing policy: encoders + goal conditioning + DiT denoiser + objective, with the
+normalization statistics and the LeRobot-style inference API.
+
+Data flow of one chunk (paper, Fig. 2):
+
+    batch (raw: uint8 images, EE poses in m, goal vector)
+      -> [crop: random in training, centred in eval; moves the prompt pixels with the table crop]
+      -> normalize q (and object poses) to [-1, 1]
+      -> per-step perception features (shared image backbone + spatial softmax, or object poses)
+      -> goal feature g (prompt vector / goal-image features; null goal for CFG and dropout)
+      -> observation tokens: Transformer over concat(features_t, q_t, g)        (once per chunk)
+      -> objective solver over the DiT denoiser (cond and null rows batched, CFG) (K passes)
+      -> unnormalize -> (B, T_pred, 7) EE poses in robot units
+
+Training (``forward``) replaces g by the null goal with probability ``dropout_prob`` (owned by the
+conditioner) and regresses the objective's target on the non-padded steps.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from upp import keys
+from upp.models.conditioning import GoalConditioner
+from upp.models.crop import PromptAwareCrop
+from upp.normalize import MinMaxNormalizer
+from upp.objectives.base import ModelFn, Objective, masked_mse
+from upp.objectives.cfg import guided_model_fn
+
+_NORMALIZED = {keys.STATE: "state", keys.ACTION: "action", keys.ENV_STATE: "env_state"}
+_DIMS = {keys.STATE: keys.STATE_DIM, keys.ACTION: keys.ACTION_DIM, keys.ENV_STATE: keys.ENV_STATE_DIM}
+
+
+class Policy(nn.Module):
+    """Goal-conditioned action-chunk policy (flow matching or diffusion).
+
+    Args:
+        encoder: per-step perception features; exposes ``input_keys``, ``out_dim`` and
+            ``image_encoder`` (None for object poses). Built from ``conf/model/encoder``.
+        obs_encoder: partial ``ObservationEncoder`` (completed with feature/state/goal sizes).
+        denoiser: partial ``DiT`` (completed with action/horizon/obs/goal sizes).
+        objective: ``FlowMatching`` or ``Diffusion``.
+        conditioning: partial ``GoalConditioner`` (completed with the shared image encoder).
+        n_obs_steps, horizon, n_action_steps: T_obs, T_pred, T_exec.
+        cfg_scale: guidance scale gamma (paper 5.0); 1 disables guidance (one pass of B rows).
+        num_inference_steps: solver steps K (None: the objective's default, FM 5, DDIM 10).
+        crop_ratio: prompt-aware crop (None: no crop).
+        image_shape: expected (H, W) of the camera images, checked on input (None: any).
+        min_range: normalization range floor (see ``upp.normalize``).
+    """
+
+    def __init__(
+        self,
+        encoder: nn.Module,
+        obs_encoder: Callable[..., nn.Module],
+        denoiser: Callable[..., nn.Module],
+        objective: Objective,
+        conditioning: Callable[..., GoalConditioner],
+        n_obs_steps: int = 2,
+        horizon: int = 16,
+        n_action_steps: int = 8,
+        cfg_scale: float = 5.0,
+        num_inference_steps: int | None = None,
+        crop_ratio: float | None = None,
+        image_shape: tuple[int, int] | list[int] | None = None,
+        min_range: float = 1e-2,
+    ) -> None:
+        super().__init__()
+        if n_obs_steps < 1 or horizon < 1 or not 1 <= n_action_steps <= horizon:
+            raise ValueError(
+                f"need n_obs_steps >= 1 and 1 <= n_action_steps <= horizon, got n_obs_steps={n_obs_steps}, "
+                f"horizon={horizon}, n_action_steps={n_action_steps}"
+            )
+        if not (
+            isinstance(cfg_scale, int | float) and cfg_scale == cfg_scale and abs(cfg_scale) != float("inf")
+        ):
+            raise ValueError(f"cfg_scale must be a finite number, got {cfg_scale!r}")
+        if num_inference_steps is not None and num_inference_steps < 1:
+            raise ValueError(f"num_inference_steps must be >= 1 or None, got {num_inference_steps}")
+        self.n_obs_steps, self.horizon, self.n_action_steps = (
+            int(n_obs_steps),
+            int(horizon),
+            int(n_action_steps),
+        )
+        self.cfg_scale = float(cfg_scale)
+        self.num_inference_steps = int(num_inference_steps or objective.default_num_steps)
+        self.image_shape = tuple(int(s) for s in image_shape) if image_shape is not None else None
+
+        self.encoder = encoder
+        image_encoder = getattr(encoder, "image_encoder", None)
+        self.goal_encoder = conditioning(image_encoder=image_encoder)
+        if crop_ratio is not None and image_encoder is None:
+            raise ValueError(
+                f"crop_ratio={crop_ratio} needs an image encoder; {type(encoder).__name__} reads no images"
+            )
+        self.crop = PromptAwareCrop(crop_ratio) if crop_ratio is not None else None
+        goal_dim = self.goal_encoder.dim
+        self.obs_encoder = obs_encoder(
+            feature_dim=encoder.out_dim, state_dim=keys.STATE_DIM, goal_dim=goal_dim, n_obs_steps=n_obs_steps
+        )
+        self.denoiser = denoiser(
+            action_dim=keys.ACTION_DIM, horizon=horizon, obs_dim=self.obs_encoder.dim, goal_dim=goal_dim
+        )
+        self.objective = objective
+        norm_keys = [keys.STATE, keys.ACTION] + [k for k in encoder.input_keys if k == keys.ENV_STATE]
+        self.normalizers = nn.ModuleDict(
+            {_NORMALIZED[k]: MinMaxNormalizer(_DIMS[k], min_range, name=k) for k in norm_keys}
+        )
+        self._queues: dict[str, deque[Tensor]] = {}
+        self._action_queue: deque[Tensor] = deque()
+
+    # ------------------------------------------------------------------ description
+    @property
+    def conditioning(self) -> str:
+        """ "prompt", "goal_image" or "none"."""
+        return self.goal_encoder.name
+
+    @property
+    def observation_keys(self) -> tuple[str, ...]:
+        """Per-step observation keys (the T_obs history that ``select_action`` keeps)."""
+        return (*self.encoder.input_keys, keys.STATE)
+
+    @property
+    def goal_keys(self) -> tuple[str, ...]:
+        return tuple(self.goal_encoder.input_keys)
+
+    @property
+    def required_keys(self) -> tuple[str, ...]:
+        """Batch keys ``forward`` needs (``ACTION_IS_PAD`` is optional)."""
+        return (*self.observation_keys, *self.goal_keys, keys.ACTION)
+
+    @property
+    def uses_guidance(self) -> bool:
+        return self.conditioning != "none" and self.cfg_scale != 1.0
+
+    def describe(self) -> dict[str, Any]:
+        """What was built, for run logs: conditioning, objective, sizes, where the weights came from."""
+        image_encoder = getattr(self.encoder, "image_encoder", None)
+        return {
+            "conditioning": self.conditioning,
+            "objective": self.objective.name,
+            "encoder": type(self.encoder).__name__,
+            "weights_source": image_encoder.weights_source if image_encoder is not None else "none",
+            "num_inference_steps": self.num_inference_steps,
+            "cfg_scale": self.cfg_scale,
+            "parameters": sum(p.numel() for p in self.parameters()),
+        }
+
+    def param_groups(self) -> dict[str, list[nn.Parameter]]:
+        """ "backbone": the image trunk (trained at a lower lr); "rest": everything else."""
+        image_encoder = getattr(self.encoder, "image_encoder", None)
+        backbone = list(image_encoder.trunk.parameters()) if image_encoder is not None else []
+        ids = {id(p) for p in backbone}
+        return {"backbone": backbone, "rest": [p for p in self.parameters() if id(p) not in ids]}
+
+    def set_normalization(self, stats: Mapping[str, Mapping[str, Any]]) -> None:
+        """Store min/max of each normalized key (STATE, ACTION, and ENV_STATE for the low-dim encoder)."""
+        missing = [k for k in self._norm_keys() if k not in stats]
+        if missing:
+            raise KeyError(f"normalization stats missing keys {missing}; got {sorted(stats)}")
+        for key in self._norm_keys():
+            self.normalizers[_NORMALIZED[key]].set_stats(stats[key])
+
+    def _norm_keys(self) -> list[str]:
+        return [k for k, name in _NORMALIZED.items() if name in self.normalizers]
+
+    def _normalizer(self, key: str) -> MinMaxNormalizer:
+        return self.normalizers[_NORMALIZED[key]]  # type: ignore[return-value]
+
+    # ------------------------------------------------------------------ input handling
+    def _device(self) -> torch.device:
+        return self._normalizer(keys.STATE).center.device
+
+    def _check_batch(self, batch: Mapping[str, Tensor], training: bool) -> int:
+        needed = self.required_keys if training else (*self.observation_keys, *self.goal_keys)
+        missing = [k for k in needed if k not in batch]
+        if missing:
+            raise KeyError(
+                f"batch is missing {missing} (conditioning={self.conditioning!r}, "
+                f"encoder={type(self.encoder).__name__}); got {sorted(batch)}"
+            )
+        b = batch[keys.STATE].shape[0]
+        t = self.n_obs_steps
+        expect: dict[str, tuple[int | None, ...]] = {keys.STATE: (b, t, keys.STATE_DIM)}
+        for k in self.encoder.input_keys:
+            expect[k] = (b, t, 3, None, None) if k != keys.ENV_STATE else (b, t, keys.ENV_STATE_DIM)
+        if keys.GOAL in self.goal_keys:
+            expect[keys.GOAL] = (b, None)
+        if keys.GOAL_IMAGE in self.goal_keys:
+            expect[keys.GOAL_IMAGE] = (b, 3, None, None)
+        if training:
+            expect[keys.ACTION] = (b, self.horizon, keys.ACTION_DIM)
+            if keys.ACTION_IS_PAD in batch:
+                expect[keys.ACTION_IS_PAD] = (b, self.horizon)
+        for k, shape in expect.items():
+            got = tuple(batch[k].shape)
+            if len(got) != len(shape) or any(
+                s is not None and g != s for g, s in zip(got, shape, strict=True)
+            ):
+                pretty = tuple("*" if s is None else s for s in shape)
+                raise ValueError(f"{k!r} must have shape {pretty}, got {got}")
+        for k in self.encoder.input_keys:
+            if k == keys.ENV_STATE:
+                continue
+            if batch[k].dtype != torch.uint8:
+                raise ValueError(
+                    f"{k!r} must be uint8 (the policy scales images itself), got {batch[k].dtype}"
+                )
+            if self.image_shape is not None and tuple(batch[k].shape[-2:]) != self.image_shape:
+                raise ValueError(
+                    f"{k!r} must be {self.image_shape} (H, W) images, got {tuple(batch[k].shape[-2:])}"
+                )
+        return b
+
+    def _prepare(self, batch: Mapping[str, Tensor]) -> dict[str, Tensor]:
+        """A new batch on the policy's device, cropped, with normalized low-dim inputs (no mutation)."""
+        device = self._device()
+        wanted = (*self.observation_keys, *self.goal_keys, keys.ACTION, keys.ACTION_IS_PAD)
+        out = {k: batch[k].to(device, non_blocking=True) for k in wanted if k in batch}
+        if self.crop is not None:
+            out = self.crop(out)
+        for key in self._norm_keys():
+            if key in out:
+                out[key] = self._normalizer(key).normalize(out[key].float())
+        return out
+
+    def _observation(self, batch: Mapping[str, Tensor]) -> tuple[Tensor, Tensor]:
+        """(perception features (B, T_obs, F), normalized state (B, T_obs, 7))."""
+        return self.encoder(batch), batch[keys.STATE]
+
+    # ------------------------------------------------------------------ training
+    def forward(self, batch: Mapping[str, Tensor]) -> tuple[Tensor, dict[str, Tensor]]:
+        """Training loss on a batch (see ``upp.keys``): (scalar loss, detached info scalars)."""
+        b = self._check_batch(batch, training=True)
+        data = self._prepare(batch)
+        drop = self.goal_encoder.drop_mask(b, self._device())  # (B,) null-goal rows (training only)
+        goal = self.goal_encoder(data, force_drop=drop)  # (B, G)
+        features, state = self._observation(data)
+        obs_tokens = self.obs_encoder(features, state, goal)  # (B, T_obs, D)
+        example = self.objective.training_example(data[keys.ACTION])
+        pred = self.denoiser(example.noisy, example.time, obs_tokens, goal)  # (B, T_pred, 7)
+        loss = masked_mse(pred, example.target, data.get(keys.ACTION_IS_PAD))
+        info = {"goal_drop_frac": drop.float().mean().detach()}
+        if keys.ACTION_IS_PAD in data:
+            info["action_pad_frac"] = data[keys.ACTION_IS_PAD].float().mean().detach()
+        return loss, info
+
+    # ------------------------------------------------------------------ inference
+    def make_model_fn(self, data: Mapping[str, Tensor]) -> ModelFn:
+        """Encode a prepared batch once and return the (guided) denoiser ``(x, time) -> prediction``.
+
+        With guidance, the observation tokens are built for 2B rows (conditional, then null goal)
+        and every solver step is one denoiser call on 2B rows.
+        """
+        features, state = self._observation(data)  # perception runs once, on B rows
+        if not self.uses_guidance:
+            goal = self.goal_encoder(
+                data, force_drop=torch.zeros(state.shape[0], dtype=torch.bool, device=state.device)
+            )
+            obs_tokens = self.obs_encoder(features, state, goal)
+            return lambda x, time: self.denoiser(x, time, obs_tokens, goal)
+        goal2 = self.goal_encoder.cfg_pair(data)  # (2B, G): g rows then null rows
+        obs2 = self.obs_encoder(torch.cat([features, features]), torch.cat([state, state]), goal2)
+        return guided_model_fn(lambda x, time: self.denoiser(x, time, obs2, goal2), self.cfg_scale)
+
+    def sample_normalized(self, batch: Mapping[str, Tensor], noise: Tensor | None = None) -> Tensor:
+        """Action chunk in normalized units (B, T_pred, 7), from raw inputs and optional initial noise."""
+        b = self._check_batch(batch, training=False)
+        data = self._prepare(batch)
+        shape = (b, self.horizon, keys.ACTION_DIM)
+        if noise is None:
+            noise = torch.randn(shape, device=self._device())
+        elif tuple(noise.shape) != shape:
+            raise ValueError(f"noise must have shape {shape}, got {tuple(noise.shape)}")
+        model_fn = self.make_model_fn(data)
+        return self.objective.sample(
+            model_fn, noise.to(self._device(), torch.float32), self.num_inference_steps
+        )
+
+    @torch.no_grad()
+    def predict_chunk(self, batch: Mapping[str, Tensor], noise: Tensor | None = None) -> Tensor:
+        """(B, T_pred, 7) actions in robot units for an observation window and goal.
+
+        batch holds the T_obs window ``(B, T_obs, ...)`` of ``observation_keys`` plus the goal
+        (``GOAL (B, 8)`` or ``GOAL_IMAGE (B, 3, H, W)``). ``noise`` (B, T_pred, 7) pins the initial
+        sample. Runs in the module's current mode (call ``.eval()`` for deployment).
+        """
+        return self._normalizer(keys.ACTION).unnormalize(self.sample_normalized(batch, noise))
+
+    def reset(self) -> None:
+        """Forget the observation history and queued actions (call at every episode start)."""
+        self._queues = {}
+        self._action_queue = deque()
+
+    @torch.no_grad()
+    def select_action(self, obs: Mapping[str, Tensor]) -> Tensor:
+        """(B, 7): the next action. ``obs`` holds single-step ``observation_keys`` (B, ...) and the goal.
+
+        Keeps the last T_obs observations (repeating the first one after ``reset``) and replans a
+        chunk every ``n_action_steps`` calls, executing its first ``n_action_steps`` actions.
+        """
+        missing = [k for k in (*self.observation_keys, *self.goal_keys) if k not in obs]
+        if missing:
+            raise KeyError(f"observation is missing {missing}; got {sorted(obs)}")
+        for k in self.observation_keys:
+            x = obs[k]
+            if k not in self._queues:
+                self._queues[k] = deque([x] * self.n_obs_steps, maxlen=self.n_obs_steps)
+            else:
+                self._queues[k].append(x)
+        if not self._action_queue:
+            batch = {k: torch.stack(list(q), dim=1) for k, q in self._queues.items()}  # (B, T_obs, ...)
+            batch.update({k: obs[k] for k in self.goal_keys})
+            chunk = self.predict_chunk(batch)  # (B, T_pred, 7)
+            self._action_queue.extend(chunk[:, : self.n_action_steps].unbind(dim=1))
+        return self._action_queue.popleft()

@@ -12,11 +12,6 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def wrap_angle(angle_rad: float | np.ndarray) -> float | np.ndarray:
-    """Wrap an angle to [-pi, pi)."""
-    return (np.asarray(angle_rad) + np.pi) % (2.0 * np.pi) - np.pi
-
-
 def angle_diff_mod_pi(a_rad: float, b_rad: float) -> float:
     """Signed smallest rotation taking yaw ``b`` onto yaw ``a`` for a pi-symmetric body, in [-pi/2, pi/2)."""
     return float((a_rad - b_rad + np.pi / 2.0) % np.pi - np.pi / 2.0)
@@ -103,9 +98,7 @@ class Box:
 
     def inflated(self, margin_m: float) -> Box:
         """The same box with both half extents grown by ``margin_m``."""
-        return Box(
-            self.x, self.y, self.theta, self.half_length_m + margin_m, self.half_width_m + margin_m
-        )
+        return Box(self.x, self.y, self.theta, self.half_length_m + margin_m, self.half_width_m + margin_m)
 
     def moved(self, x: float, y: float, theta: float) -> Box:
         return Box(x, y, theta, self.half_length_m, self.half_width_m)

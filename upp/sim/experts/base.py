@@ -1,0 +1,402 @@
+"""The closed-loop pushing expert shared by the three skills.
+
+A skill only says, each tick, how it wants the prompted block to move (:class:`PushIntent`: a
+direction, an optional rotation, a speed). The shared machine turns that into smooth EE poses the
+way a careful operator would:
+
+``approach``  pick a contact face and point that suit the intent (seeded random among the sensible
+              ones, so demonstrations are multimodal), then travel there around every block
+              (the EE rides below their tops) along a visibility-graph path;
+``push``      keep the pads flat on the face and push along the intent, sliding the contact along
+              the face every tick so the push line runs through the block's centre (plus a lever arm
+              when the skill wants the block turned);
+``retreat``   back off the face and re-plan when the block has turned so the face no longer suits
+              the intent, the contact was lost, the pads came close to another block, or progress
+              stalled.
+
+All motion goes through :class:`~upp.sim.experts.motion.SmoothTracker` (bounded speed and
+acceleration), and the action is the 7-D EE pose of DESIGN.md at a fixed height, yaw only.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from upp.sim.experts.contact import (
+    END_FACES,
+    Contact,
+    centre_line_offset,
+    closest_equivalent_yaw,
+    ee_pose_at,
+    face_normal,
+    max_offset,
+    push_angle,
+    torque_per_offset,
+)
+from upp.sim.experts.geometry import Box, angle_diff_mod_pi, unit
+from upp.sim.experts.motion import MotionLimits, SmoothTracker
+from upp.sim.experts.planner import NoPathError, Workspace, plan_path
+from upp.sim.experts.pusher import PusherFootprint
+from upp.sim.experts.state import PlanarState
+from upp.sim.geometry import yaw_quat
+from upp.sim.spec import TaskSpec
+
+
+@dataclass(frozen=True)
+class ExpertConfig:
+    """Tunable behaviour of the experts (SI units). Defaults give ~10 cm/s operator-like motion."""
+
+    max_speed_m_s: float = 0.10
+    max_accel_m_s2: float = 0.40
+    max_yaw_rate_rad_s: float = 1.2
+    max_yaw_accel_rad_s2: float = 4.0
+    push_speed_m_s: float = 0.07
+    engage_speed_m_s: float = 0.05
+    standoff_m: float = 0.025
+    """Pre-contact distance between the pads and the face before moving in."""
+    transit_margin_m: float = 0.008
+    """Extra clearance beyond the footprint's circle when travelling around blocks."""
+    min_transit_clearance_m: float = 0.016
+    """The transit clearance may shrink to this (EE point to block) near a cramped contact."""
+    pad_clearance_m: float = 0.004
+    """Smallest gap between the pads and a block that is not being pushed."""
+    push_lead_m: float = 0.015
+    """How far ahead of the contact the EE target runs while pushing."""
+    side_max_angle_rad: float = math.radians(55.0)
+    end_max_angle_rad: float = math.radians(30.0)
+    fallback_side_max_angle_rad: float = math.radians(85.0)
+    fallback_end_max_angle_rad: float = math.radians(55.0)
+    """When no face suits the push (the right one is blocked or out of reach), accept worse ones:
+    pushing a side far off-centre turns the block until a better face comes round."""
+    replan_angle_rad: float = math.radians(65.0)
+    """Re-plan when the face has turned this far from the push (or 10 deg past its planned angle)."""
+    end_face_weight: float = 0.3
+    """Preference of an end face relative to a long side (broadside pushes are steadier)."""
+    contact_jitter_m: float = 0.008
+    """Std of the random shift of the first contact point along the face (varied contacts)."""
+    path_jitter: float = 0.25
+    """Relative random cost per path corner (either way round an obstacle when about equal)."""
+    rotation_gain_m_per_rad: float = 0.05
+    max_rotation_offset_m: float = 0.035
+    contact_lost_m: float = 0.04
+    stall_ticks: int = 30
+    stall_progress_m: float = 0.004
+    retreat_m: float = 0.03
+    waypoint_switch_m: float = 0.012
+    yaw_range_rad: float = math.radians(115.0)
+    """Keep the wrist within this of its start yaw (a human operator does not spin the wrist)."""
+
+    def __post_init__(self) -> None:
+        for name, value in self.__dict__.items():
+            if isinstance(value, int | float) and not (math.isfinite(value) and value > 0):
+                raise ValueError(f"ExpertConfig.{name} must be a positive number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class PushIntent:
+    """What a skill wants from the block this tick.
+
+    ``direction``: unit (2,) world direction the block's centre should move; ``rotation_rad``: the
+    signed turn still wanted (0 = orientation free); ``speed_m_s``: pushing speed; ``progress_m``: a
+    scalar error that should fall while pushing (stall detection).
+    """
+
+    direction: np.ndarray
+    speed_m_s: float
+    progress_m: float
+    rotation_rad: float = 0.0
+
+
+@dataclass
+class _Plan:
+    contact: Contact
+    waypoints: list[np.ndarray]
+    yaw_rad: float
+    source_pose: np.ndarray  # (3,) block pose when planned
+    angle_rad: float  # push angle when planned
+
+
+@dataclass
+class ExpertStats:
+    """Counters for diagnostics: how often the expert re-planned and why."""
+
+    replans: dict[str, int] = field(default_factory=dict)
+    plan_failures: int = 0
+
+    def count(self, reason: str) -> None:
+        self.replans[reason] = self.replans.get(reason, 0) + 1
+
+
+class PushingExpert(ABC):
+    """Closed-loop expert for one episode; ``reset`` then ``act`` once per 10 Hz tick."""
+
+    task_name: str = ""
+
+    def __init__(
+        self,
+        config: ExpertConfig,
+        footprint: PusherFootprint,
+        workspace: Workspace,
+        ee_height_m: float,
+        dt_s: float,
+        rng: np.random.Generator,
+    ) -> None:
+        self.cfg = config
+        self.footprint = footprint
+        self.workspace = workspace
+        self.ee_height_m = float(ee_height_m)
+        self.rng = rng
+        self.limits = MotionLimits(
+            config.max_speed_m_s,
+            config.max_accel_m_s2,
+            config.max_yaw_rate_rad_s,
+            config.max_yaw_accel_rad_s2,
+            dt_s,
+        )
+        self.tracker: SmoothTracker | None = None
+        self.task: TaskSpec | None = None
+
+    # ----------------------------------------------------------------- skill hooks
+    @abstractmethod
+    def intent(self, state: PlanarState) -> PushIntent:
+        """How the prompted block should move now."""
+
+    def may_touch_others(self) -> bool:
+        """Whether the pads may touch other blocks at the contact (singulation in a cluster)."""
+        return False
+
+    @abstractmethod
+    def on_reset(self, state: PlanarState) -> None:
+        """Per-episode choices of the skill (e.g. which side of the target to group on)."""
+
+    # ----------------------------------------------------------------- episode
+    def reset(self, state: PlanarState, task: TaskSpec) -> None:
+        if task.task != self.task_name:
+            raise ValueError(f"{type(self).__name__} handles {self.task_name!r} tasks, got {task.task!r}")
+        task.check_objects(state.n_objects)
+        self.task = task
+        self.tracker = SmoothTracker(self.limits, state.ee_xy_m, state.ee_yaw_rad)
+        self.nominal_yaw = state.ee_yaw_rad
+        self.phase = "approach"
+        self.plan: _Plan | None = None
+        self.retreat_target: np.ndarray | None = None
+        self.avoid_faces: set[int] = set()
+        self.stats = ExpertStats()
+        self._best_progress = math.inf
+        self._ticks_since_progress = 0
+        self.on_reset(state)
+
+    @property
+    def source(self) -> int:
+        assert self.task is not None, "call reset() first"
+        return self.task.source_index
+
+    def act(self, state: PlanarState) -> np.ndarray:
+        """The next action (7,) [x, y, z, qw, qx, qy, qz] for ``state`` (observed before acting)."""
+        if self.tracker is None:
+            raise RuntimeError("call reset() before act()")
+        intent = self.intent(state)
+        target_xy, target_yaw, speed = self._target(state, intent)
+        xy, yaw = self.tracker.step(target_xy, target_yaw, speed)
+        xy = self.workspace.clip(xy)
+        self.tracker.xy = xy
+        return np.concatenate([xy, [self.ee_height_m], yaw_quat(yaw)])
+
+    # ----------------------------------------------------------------- phases
+    def _target(self, state: PlanarState, intent: PushIntent) -> tuple[np.ndarray, float, float]:
+        for _ in range(3):  # a phase may hand over to another within the tick
+            if self.phase == "approach":
+                out = self._approach(state, intent)
+            elif self.phase == "push":
+                out = self._push(state, intent)
+            else:
+                out = self._retreat(state)
+            if out is not None:
+                return out
+        # Nothing feasible this tick: hold still and try again next tick.
+        assert self.tracker is not None
+        return self.tracker.xy, self.tracker.yaw, self.cfg.max_speed_m_s
+
+    def _start_retreat(self, state: PlanarState, reason: str) -> None:
+        self.stats.count(reason)
+        box = state.box(self.source)
+        if self.plan is not None:
+            away = face_normal(box, self.plan.contact.face)
+            if reason == "stalled":
+                self.avoid_faces = {self.plan.contact.face}
+        else:
+            away = (
+                unit(state.ee_xy_m - box.center)
+                if np.linalg.norm(state.ee_xy_m - box.center) > 1e-6
+                else np.array([-1.0, 0.0])
+            )
+        self.retreat_target = self.workspace.clip(self.tracker.xy + away * self.cfg.retreat_m)
+        self.plan = None
+        self.phase = "retreat"
+
+    def _retreat(self, state: PlanarState) -> tuple[np.ndarray, float, float] | None:
+        assert self.tracker is not None and self.retreat_target is not None
+        if np.linalg.norm(self.tracker.xy - self.retreat_target) < 0.005:
+            self.phase = "approach"
+            return None
+        return self.retreat_target, self.tracker.yaw, self.cfg.engage_speed_m_s
+
+    def _approach(self, state: PlanarState, intent: PushIntent) -> tuple[np.ndarray, float, float] | None:
+        assert self.tracker is not None
+        box = state.box(self.source)
+        if self.plan is not None:
+            moved = np.linalg.norm(box.center - self.plan.source_pose[:2])
+            turned = abs(angle_diff_mod_pi(box.theta, self.plan.source_pose[2]))
+            if moved > 0.01 or turned > 0.1:
+                self.stats.count("moved_during_approach")
+                self.plan = None
+        if self.plan is None:
+            self.plan = self._plan_contact(state, intent)
+            if self.plan is None:
+                self.stats.plan_failures += 1
+                return None
+        wps = self.plan.waypoints
+        while len(wps) > 1 and np.linalg.norm(self.tracker.xy - wps[0]) < self.cfg.waypoint_switch_m:
+            wps.pop(0)
+        if len(wps) == 1 and np.linalg.norm(self.tracker.xy - wps[0]) < 0.008:
+            self.phase = "push"
+            self._best_progress = math.inf
+            self._ticks_since_progress = 0
+            return None
+        return wps[0], self.plan.yaw_rad, self.cfg.max_speed_m_s
+
+    def _offset_for(self, box: Box, face: int, intent: PushIntent) -> float:
+        """Contact offset that drives the centre along the intent, plus a lever arm for rotation."""
+        s = centre_line_offset(box, face, intent.direction)
+        if intent.rotation_rad != 0.0:
+            lever = np.clip(
+                self.cfg.rotation_gain_m_per_rad * intent.rotation_rad,
+                -self.cfg.max_rotation_offset_m,
+                self.cfg.max_rotation_offset_m,
+            )
+            s += float(lever) * math.copysign(1.0, torque_per_offset(box, face, intent.direction))
+        lim = max_offset(box, face, self.footprint)
+        return float(np.clip(s, -lim, lim))
+
+    def _yaw_for(self, contact_yaw: float) -> float:
+        yaw = closest_equivalent_yaw(contact_yaw, self.tracker.yaw if self.tracker else self.nominal_yaw)
+        if abs(yaw - self.nominal_yaw) > self.cfg.yaw_range_rad:
+            yaw = closest_equivalent_yaw(contact_yaw, self.nominal_yaw)
+        return yaw
+
+    def _candidate_contacts(
+        self, state: PlanarState, intent: PushIntent, side_max_rad: float, end_max_rad: float
+    ) -> list[tuple[float, Contact]]:
+        """Reachable contacts whose push angle is within the limits, with sampling weights."""
+        box = state.box(self.source)
+        others = state.boxes(exclude=(self.source,))
+        cands: list[tuple[float, Contact]] = []
+        for face in range(4):
+            angle = push_angle(box, face, intent.direction)
+            is_end = face in END_FACES
+            if angle > (end_max_rad if is_end else side_max_rad):
+                continue
+            weight = math.cos(angle) ** 2 * (self.cfg.end_face_weight if is_end else 1.0) + 1e-3
+            if face in self.avoid_faces:
+                weight *= 0.2
+            base = self._offset_for(box, face, intent)
+            lim = max_offset(box, face, self.footprint)
+            for _ in range(3):
+                s = float(np.clip(base + self.rng.normal(0.0, self.cfg.contact_jitter_m), -lim, lim))
+                contact = Contact(face, s)
+                pre_xy, yaw = ee_pose_at(box, contact, self.footprint, self.cfg.standoff_m)
+                at_xy, _ = ee_pose_at(box, contact, self.footprint)
+                if not self.workspace.contains(pre_xy):
+                    continue
+                touches = (
+                    self.footprint.clearance(pre_xy, yaw, others) < self.cfg.pad_clearance_m
+                    or self.footprint.clearance(at_xy, yaw, others) < self.cfg.pad_clearance_m
+                )
+                if touches and not self.may_touch_others():
+                    continue
+                cands.append((weight * (0.05 if touches else 1.0), contact))
+        return cands
+
+    def _plan_contact(self, state: PlanarState, intent: PushIntent) -> _Plan | None:
+        """Choose a contact (seeded, weighted) and a collision-free path to its pre-contact pose."""
+        tiers = (
+            (self.cfg.side_max_angle_rad, self.cfg.end_max_angle_rad),
+            (self.cfg.fallback_side_max_angle_rad, self.cfg.fallback_end_max_angle_rad),
+        )
+        for side_max, end_max in tiers:
+            plan = self._plan_among(state, intent, self._candidate_contacts(state, intent, side_max, end_max))
+            if plan is not None:
+                return plan
+        return None
+
+    def _plan_among(
+        self, state: PlanarState, intent: PushIntent, cands: list[tuple[float, Contact]]
+    ) -> _Plan | None:
+        assert self.tracker is not None
+        box = state.box(self.source)
+        all_boxes = state.boxes()
+        while cands:
+            w = np.array([c[0] for c in cands])
+            k = int(self.rng.choice(len(cands), p=w / w.sum()))
+            _, contact = cands.pop(k)
+            pre_xy, contact_yaw = ee_pose_at(box, contact, self.footprint, self.cfg.standoff_m)
+            goal_clear = float(min(b.signed_distance(pre_xy) for b in all_boxes))
+            clearance = min(self.footprint.radius_m + self.cfg.transit_margin_m, goal_clear - 1e-3)
+            if clearance < self.cfg.min_transit_clearance_m:
+                continue
+            try:
+                path = plan_path(
+                    self.tracker.xy,
+                    pre_xy,
+                    all_boxes,
+                    clearance,
+                    self.workspace,
+                    self.rng,
+                    self.cfg.path_jitter,
+                )
+            except NoPathError:
+                continue
+            self.avoid_faces = set()
+            angle = push_angle(box, contact.face, intent.direction)
+            return _Plan(contact, list(path), self._yaw_for(contact_yaw), np.array([box.x, box.y, box.theta]), angle)
+        return None
+
+    def _push(self, state: PlanarState, intent: PushIntent) -> tuple[np.ndarray, float, float] | None:
+        assert self.tracker is not None and self.plan is not None
+        box = state.box(self.source)
+        face = self.plan.contact.face
+        if push_angle(box, face, intent.direction) > max(self.cfg.replan_angle_rad, self.plan.angle_rad + 0.17):
+            self._start_retreat(state, "face_turned")
+            return None
+        contact = Contact(face, self._offset_for(box, face, intent))
+        self.plan.contact = contact
+        at_xy, contact_yaw = ee_pose_at(box, contact, self.footprint)
+        if np.linalg.norm(state.ee_xy_m - at_xy) > self.cfg.contact_lost_m + self.cfg.standoff_m:
+            self._start_retreat(state, "contact_lost")
+            return None
+        yaw = self._yaw_for(contact_yaw)
+        if not self.may_touch_others():
+            others = state.boxes(exclude=(self.source,))
+            if (
+                self.footprint.clearance(state.ee_xy_m, state.ee_yaw_rad, others)
+                < 0.5 * self.cfg.pad_clearance_m
+            ):
+                self._start_retreat(state, "near_other_block")
+                return None
+        if intent.progress_m < self._best_progress - self.cfg.stall_progress_m:
+            self._best_progress = intent.progress_m
+            self._ticks_since_progress = 0
+        else:
+            self._ticks_since_progress += 1
+            if self._ticks_since_progress > self.cfg.stall_ticks:
+                self._start_retreat(state, "stalled")
+                return None
+        # Run the target ahead of the contact along the intent; the tracker bounds the speed.
+        target = at_xy + intent.direction * self.cfg.push_lead_m
+        in_contact = np.linalg.norm(state.ee_xy_m - at_xy) < 0.006
+        speed = intent.speed_m_s if in_contact else min(intent.speed_m_s, self.cfg.engage_speed_m_s)
+        return target, yaw, speed

@@ -1,0 +1,59 @@
+"""Displacement expert: push the prompted block to the prompted table point.
+
+The block's centre follows a route to the goal that keeps the block's sweep clear of the other
+blocks (planned once per episode, re-planned if the block strays far from it); the pusher drives
+the centre along the route's current leg, and slows down as the block nears the goal.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from upp.sim.experts.base import PushingExpert, PushIntent
+from upp.sim.experts.geometry import unit
+from upp.sim.experts.planner import NoPathError, path_length, plan_path
+from upp.sim.experts.state import PlanarState
+
+ROUTE_SWITCH_M = 0.03
+"""Aim at the next route point once the block's centre is this close to the current one."""
+ROUTE_STRAY_M = 0.05
+"""Re-plan the route when the block is this far from the leg it should be on."""
+
+
+def block_route(
+    state: PlanarState, source: int, goal_xy_m: np.ndarray, workspace, rng: np.random.Generator
+) -> list[np.ndarray]:
+    """Waypoints for the block's centre from where it is to ``goal_xy_m`` that keep it clear of the
+    other blocks: first with room for a broadside sweep, then for an end-on one, else straight."""
+    others = state.boxes(exclude=(source,))
+    start = state.object_poses[source, :2]
+    half_length, half_width = state.half_extents[source]
+    for clearance in (half_length + 0.01, half_width + 0.015):
+        try:
+            return list(plan_path(start, goal_xy_m, others, clearance, workspace, rng, jitter=0.1))
+        except NoPathError:
+            continue
+    return [np.asarray(goal_xy_m, dtype=np.float64)]
+
+
+class DisplacementExpert(PushingExpert):
+    """Push the source block until its centre is at ``task.goal_xy_m``."""
+
+    task_name = "displacement"
+
+    def on_reset(self, state: PlanarState) -> None:
+        assert self.task is not None and self.task.goal_xy_m is not None
+        self.goal = np.asarray(self.task.goal_xy_m, dtype=np.float64)
+        self.route = block_route(state, self.source, self.goal, self.workspace, self.rng)
+
+    def intent(self, state: PlanarState) -> PushIntent:
+        p = state.object_poses[self.source, :2]
+        while len(self.route) > 1 and np.linalg.norm(self.route[0] - p) < ROUTE_SWITCH_M:
+            self.route.pop(0)
+        if len(self.route) > 1 and np.linalg.norm(self.route[0] - p) > ROUTE_STRAY_M + ROUTE_SWITCH_M:
+            self.route = block_route(state, self.source, self.goal, self.workspace, self.rng)
+        remaining = path_length(p, np.array(self.route))
+        to_goal = self.route[0] - p
+        direction = unit(to_goal) if np.linalg.norm(to_goal) > 1e-4 else unit(self.goal - p + 1e-9)
+        speed = float(np.clip(0.02 + 0.6 * remaining, 0.03, self.cfg.push_speed_m_s))
+        return PushIntent(direction=direction, speed_m_s=speed, progress_m=remaining)

@@ -1,0 +1,44 @@
+"""Singulation expert: push the prompted block along the prompted direction until it is clear of
+the cluster (the sim's predicate: every other centre more than ``singulation_r_m`` away).
+
+In a touching cluster the face behind the block may be blocked by a neighbour; the expert then
+prefers another face that still pushes roughly along the direction, and only if nothing else is
+reachable does it accept touching a neighbour (as singulation sometimes requires).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from upp.sim.experts.base import PushingExpert, PushIntent
+from upp.sim.experts.state import PlanarState
+
+CLEAR_MARGIN_M = 0.03
+"""Keep pushing until the clearance exceeds r by this much (the env ends the episode at r)."""
+
+
+class SingulationExpert(PushingExpert):
+    """Push the source block along ``task.direction_xy`` until it is isolated."""
+
+    task_name = "singulation"
+
+    def __init__(self, *args, clearance_r_m: float = 0.10, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        if not clearance_r_m > 0:
+            raise ValueError(f"clearance_r_m must be positive, got {clearance_r_m!r}")
+        self.clearance_r_m = float(clearance_r_m)
+
+    def may_touch_others(self) -> bool:
+        return True
+
+    def on_reset(self, state: PlanarState) -> None:
+        assert self.task is not None and self.task.direction_xy is not None
+        self.direction = np.asarray(self.task.direction_xy, dtype=np.float64)
+
+    def intent(self, state: PlanarState) -> PushIntent:
+        p = state.object_poses[self.source, :2]
+        others = np.delete(state.object_poses[:, :2], self.source, axis=0)
+        clearance = float(np.min(np.linalg.norm(others - p, axis=1))) if len(others) else np.inf
+        shortfall = max(self.clearance_r_m + CLEAR_MARGIN_M - clearance, 0.0)
+        speed = float(np.clip(0.03 + 0.5 * shortfall, 0.03, self.cfg.push_speed_m_s))
+        return PushIntent(self.direction, speed, progress_m=shortfall)

@@ -118,3 +118,66 @@ Samplers (``upp.sim.scenes``, ``upp.sim.prompts``)::
 Rendering: the GL backend comes from ``MUJOCO_GL`` (``egl`` works on CPU here). Shadows and
 multisampling are off by default (about 4x faster) and on with ``RenderConfig``.
 """
+
+from upp.sim.camera import Intrinsics, PinholeCamera
+from upp.sim.config import (
+    CameraConfig,
+    EnvConfig,
+    GoalThresholds,
+    GripperConfig,
+    PromptSamplerConfig,
+    RenderConfig,
+)
+from upp.sim.env import ENV_VERSION, PushEnv
+from upp.sim.geometry import wrap_angle, yaw_diff_mod_pi, yaw_quat
+from upp.sim.oracles import obj_oracle, pos_oracle
+from upp.sim.predicates import ERROR_KEYS, GoalResult, ObjectState, evaluate_goal
+from upp.sim.prompts import PromptSampler, resolve_prompt
+from upp.sim.scenes import (
+    MIXTURES,
+    SCENE_PRESETS,
+    MixtureSampler,
+    ObjectDistribution,
+    SceneSampler,
+    SceneSetting,
+    preset_names,
+    scene_sampler,
+)
+from upp.sim.spec import BLOCK_SIZE_M, UNSEEN_BLOCK_SIZE_M, ObjectSpec, SceneSpec, TaskSpec
+
+__all__ = [
+    "BLOCK_SIZE_M",
+    "ENV_VERSION",
+    "ERROR_KEYS",
+    "MIXTURES",
+    "SCENE_PRESETS",
+    "UNSEEN_BLOCK_SIZE_M",
+    "CameraConfig",
+    "EnvConfig",
+    "GoalResult",
+    "GoalThresholds",
+    "GripperConfig",
+    "Intrinsics",
+    "MixtureSampler",
+    "ObjectDistribution",
+    "ObjectSpec",
+    "ObjectState",
+    "PinholeCamera",
+    "PromptSampler",
+    "PromptSamplerConfig",
+    "PushEnv",
+    "RenderConfig",
+    "SceneSampler",
+    "SceneSetting",
+    "SceneSpec",
+    "TaskSpec",
+    "evaluate_goal",
+    "obj_oracle",
+    "pos_oracle",
+    "preset_names",
+    "resolve_prompt",
+    "scene_sampler",
+    "wrap_angle",
+    "yaw_diff_mod_pi",
+    "yaw_quat",
+]

@@ -1,0 +1,297 @@
+"""Configuration dataclasses of the pushing simulator (built by Hydra from ``conf/env/*.yaml``).
+
+Every field has a documented default taken from DESIGN.md's reference rig (the authors' OM-Y
+setup) or from the paper. ``__post_init__`` turns Hydra's list containers into tuples and
+rejects out-of-range values with a message naming the field, so a bad override fails at
+construction rather than as a NaN mid-episode.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+PROMPT_KINDS: tuple[str, ...] = ("human", "vlm")
+CAMERA_ATTACH: tuple[str, ...] = ("world", "ee")
+
+
+def as_float_tuple(name: str, value: Any, length: int) -> tuple[float, ...]:
+    """``value`` as a tuple of ``length`` finite floats, or a ValueError naming ``name``."""
+    if isinstance(value, str) or not isinstance(value, Iterable):
+        raise ValueError(f"{name} must be a sequence of {length} numbers, got {value!r}")
+    try:
+        out = tuple(float(v) for v in value)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{name} must be {length} numbers, got {value!r}") from err
+    if len(out) != length or not all(math.isfinite(v) for v in out):
+        raise ValueError(f"{name} must be {length} finite numbers, got {value!r}")
+    return out
+
+
+def check_range(name: str, lo_hi: tuple[float, float]) -> None:
+    """Reject an empty or reversed interval."""
+    if not lo_hi[0] < lo_hi[1]:
+        raise ValueError(f"{name} must be an interval (low < high), got {lo_hi!r}")
+
+
+def check_positive(owner: object, *names: str) -> None:
+    """Reject non-positive (or non-finite) scalar fields of ``owner``."""
+    for name in names:
+        value = getattr(owner, name)
+        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+            raise ValueError(f"{type(owner).__name__}.{name} must be a positive number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """A pinhole camera: intrinsics at a reference resolution (scaled to the render size) and a
+    pose given by a position, a point it looks at and an up hint, in the frame it is attached to
+    (``"world"`` for the table camera, ``"ee"`` for the wrist camera).
+
+    Defaults: the table camera of DESIGN.md (a RealSense D435 colour stream, 640x480,
+    fx = fy = 617 px, c = (325, 246) px, on the far table corner looking back at the workspace,
+    about 38 degrees from vertical).
+    """
+
+    ref_width_px: int = 640
+    ref_height_px: int = 480
+    fx_px: float = 617.0
+    fy_px: float = 617.0
+    cx_px: float = 325.0
+    cy_px: float = 246.0
+    pos_m: tuple[float, float, float] = (0.50, 0.31, 0.38)
+    lookat_m: tuple[float, float, float] = (0.37, 0.04, 0.0)
+    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    attach: str = "world"
+
+    def __post_init__(self) -> None:
+        for name in ("pos_m", "lookat_m", "up"):
+            object.__setattr__(self, name, as_float_tuple(f"CameraConfig.{name}", getattr(self, name), 3))
+        check_positive(self, "ref_width_px", "ref_height_px", "fx_px", "fy_px")
+        if self.attach not in CAMERA_ATTACH:
+            raise ValueError(f"CameraConfig.attach must be one of {list(CAMERA_ATTACH)}, got {self.attach!r}")
+
+
+def wrist_camera_config() -> CameraConfig:
+    """The wrist camera of DESIGN.md: a RealSense D405 (fx = fy = 434 px at 640x480, i.e. about
+    58 x 73 degrees), about 0.15 m above the fingertips and 0.07 m to the +x side of the tool
+    axis, looking along the tool (straight down), image top towards +x so that the fingertips
+    appear at the bottom centre of the image.
+
+    DESIGN.md gives the offset as (0.00, 0.15, 0.07) m in the OM-Y tool frame, whose y axis runs
+    along the tool; here it is expressed in upp's EE frame (z up), see ``upp.sim``.
+    """
+    return CameraConfig(
+        fx_px=434.0,
+        fy_px=434.0,
+        cx_px=320.0,
+        cy_px=240.0,
+        pos_m=(0.07, 0.0, 0.15),
+        lookat_m=(0.07, 0.0, 0.0),
+        up=(1.0, 0.0, 0.0),
+        attach="ee",
+    )
+
+
+@dataclass(frozen=True)
+class GripperConfig:
+    """Two-finger parallel-jaw end-effector, close to the ROBOTIS RH-P12-RN-A.
+
+    The fingers are box pads (box pads behave better in contact than meshes) on one dynamic
+    body that a mocap weld drives; the jaw is held at a fixed opening ``finger_gap_m`` (inner
+    faces) while pushing, narrower than a block so that a block cannot slip between the fingers.
+    Finger axes in the EE frame: width along x, thickness along y (the opening axis), length along z.
+    """
+
+    finger_gap_m: float = 0.012
+    finger_width_m: float = 0.022
+    finger_thickness_m: float = 0.010
+    finger_length_m: float = 0.060
+    palm_size_m: tuple[float, float, float] = (0.060, 0.090, 0.080)
+    mass_kg: float = 0.5
+    friction: float = 0.3
+    weld_timeconst_s: float = 0.01
+    rgba: tuple[float, float, float, float] = (0.15, 0.15, 0.17, 1.0)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "palm_size_m", as_float_tuple("GripperConfig.palm_size_m", self.palm_size_m, 3)
+        )
+        object.__setattr__(self, "rgba", as_float_tuple("GripperConfig.rgba", self.rgba, 4))
+        check_positive(
+            self,
+            "finger_width_m",
+            "finger_thickness_m",
+            "finger_length_m",
+            "mass_kg",
+            "friction",
+            "weld_timeconst_s",
+        )
+        if not (math.isfinite(self.finger_gap_m) and self.finger_gap_m >= 0.0):
+            raise ValueError(f"GripperConfig.finger_gap_m must be >= 0, got {self.finger_gap_m!r}")
+
+    @property
+    def span_m(self) -> float:
+        """Outer width of the closed jaw across the opening axis (m)."""
+        return self.finger_gap_m + 2.0 * self.finger_thickness_m
+
+
+@dataclass(frozen=True)
+class GoalThresholds:
+    """Thresholds of the goal predicates and failure checks, for 120 x 30 x 30 mm blocks.
+
+    - ``displacement_eps_m`` 3 cm: a quarter of the block's length, a placement an operator
+      would call "at the clicked location".
+    - ``grouping_eps_m`` 5 cm: the authors' own grouping test (centres under 5 cm apart; two
+      blocks side by side touch at 3 cm).
+    - ``grouping_delta_rad`` 15 degrees (mod pi): aligned enough for one parallel-jaw grasp
+      to take both blocks.
+    - ``singulation_r_m`` 10 cm between centres: side-by-side blocks then leave a gap of about
+      7 cm, room for a finger on each side of the singulated block.
+    - ``tipped_tilt_rad`` 20 degrees: an object whose long axis tilts more has tipped over;
+      ``lifted_m`` 1 cm: an object whose lowest point is higher rests on another object.
+    - ``table_margin_m``: an object whose centre leaves the table top by more has fallen off.
+    """
+
+    displacement_eps_m: float = 0.03
+    grouping_eps_m: float = 0.05
+    grouping_delta_rad: float = math.radians(15.0)
+    singulation_r_m: float = 0.10
+    tipped_tilt_rad: float = math.radians(20.0)
+    lifted_m: float = 0.01
+    table_margin_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_positive(
+            self,
+            "displacement_eps_m",
+            "grouping_eps_m",
+            "grouping_delta_rad",
+            "singulation_r_m",
+            "tipped_tilt_rad",
+            "lifted_m",
+        )
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    """Rendering quality. Off by default for speed (about 4x faster on CPU): shadows cost most,
+    then multisampling (``antialias`` = 4x MSAA, else ``offsamples = 0``)."""
+
+    shadows: bool = False
+    antialias: bool = False
+
+
+@dataclass(frozen=True)
+class PromptSamplerConfig:
+    """How prompts are sampled from a scene's true-state task (see ``upp.sim.prompts``).
+
+    ``kind``: ``"human"`` clicks near the object's visible centroid with Gaussian noise of
+    ``noise_px`` (operators click near the centre); ``"vlm"`` picks any visible pixel of the
+    object uniformly (the paper saw VLM points land anywhere on the object, edges included).
+    Displacement u2 is the goal's projection with the same Gaussian noise for both kinds;
+    singulation u2 is the table point ``singulation_length_m`` from Pos(u1) along the push
+    direction. ``min_visible_px``: fewer visible pixels of a prompted object is an error.
+    """
+
+    kind: str = "human"
+    noise_px: float = 2.0
+    singulation_length_m: float = 0.10
+    min_visible_px: int = 12
+
+    def __post_init__(self) -> None:
+        if self.kind not in PROMPT_KINDS:
+            raise ValueError(f"prompt kind must be one of {list(PROMPT_KINDS)}, got {self.kind!r}")
+        if not (math.isfinite(self.noise_px) and self.noise_px >= 0.0):
+            raise ValueError(f"PromptSamplerConfig.noise_px must be >= 0, got {self.noise_px!r}")
+        check_positive(self, "singulation_length_m", "min_visible_px")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything ``PushEnv`` needs. Defaults follow DESIGN.md's reference rig and the paper.
+
+    - Images: ``image_width_px`` x ``image_height_px`` = 320 x 240 for both cameras.
+    - Workspace x 0.15-0.45 m, y -0.30-0.30 m (where teleoperation kept the tool); the table top
+      spans ``table_x_m`` x ``table_y_m`` around it.
+    - The EE point rides ``ee_height_m`` = 8 mm above the table; each 10 Hz tick moves the target
+      at most ``max_step_m`` = 2 cm (20 cm/s) and ``max_yaw_step_rad`` = 0.2 rad (about 115 deg/s).
+    - Physics at ``physics_dt_s`` = 2 ms, ``control_hz`` = 10 (50 physics steps a tick).
+    - ``time_limit_s``: episodes are truncated after ``time_limit_s * control_hz`` ticks.
+    - ``scene``: the scene-sampler preset used when ``reset`` gets no scene (``upp.sim.scenes``),
+      drawn from the seed stream ``scene_split`` (``"train"`` or ``"eval"``).
+    """
+
+    image_width_px: int = 320
+    image_height_px: int = 240
+    table_camera: CameraConfig = field(default_factory=CameraConfig)
+    wrist_camera: CameraConfig = field(default_factory=wrist_camera_config)
+    gripper: GripperConfig = field(default_factory=GripperConfig)
+    thresholds: GoalThresholds = field(default_factory=GoalThresholds)
+    render: RenderConfig = field(default_factory=RenderConfig)
+    prompt: PromptSamplerConfig = field(default_factory=PromptSamplerConfig)
+    workspace_x_m: tuple[float, float] = (0.15, 0.45)
+    workspace_y_m: tuple[float, float] = (-0.30, 0.30)
+    table_x_m: tuple[float, float] = (-0.05, 0.65)
+    table_y_m: tuple[float, float] = (-0.45, 0.45)
+    ee_height_m: float = 0.008
+    max_step_m: float = 0.02
+    max_yaw_step_rad: float = 0.2
+    physics_dt_s: float = 0.002
+    control_hz: float = 10.0
+    time_limit_s: float = 30.0
+    terminate_on_success: bool = True
+    scene: str = "train/mixed"
+    scene_split: str = "train"
+
+    def __post_init__(self) -> None:
+        for name in ("workspace_x_m", "workspace_y_m", "table_x_m", "table_y_m"):
+            value = as_float_tuple(f"EnvConfig.{name}", getattr(self, name), 2)
+            check_range(f"EnvConfig.{name}", value)
+            object.__setattr__(self, name, value)
+        check_positive(
+            self,
+            "image_width_px",
+            "image_height_px",
+            "ee_height_m",
+            "max_step_m",
+            "max_yaw_step_rad",
+            "physics_dt_s",
+            "control_hz",
+            "time_limit_s",
+        )
+        ratio = 1.0 / (self.control_hz * self.physics_dt_s)
+        if abs(ratio - round(ratio)) > 1e-6:
+            raise ValueError(
+                f"1 / (control_hz * physics_dt_s) must be an integer number of physics steps, "
+                f"got control_hz={self.control_hz}, physics_dt_s={self.physics_dt_s}"
+            )
+        if not (
+            self.table_x_m[0] <= self.workspace_x_m[0]
+            and self.workspace_x_m[1] <= self.table_x_m[1]
+            and self.table_y_m[0] <= self.workspace_y_m[0]
+            and self.workspace_y_m[1] <= self.table_y_m[1]
+        ):
+            raise ValueError(
+                f"the workspace {self.workspace_x_m} x {self.workspace_y_m} must lie on the table "
+                f"{self.table_x_m} x {self.table_y_m}"
+            )
+        if self.scene_split not in ("train", "eval"):
+            raise ValueError(f"EnvConfig.scene_split must be 'train' or 'eval', got {self.scene_split!r}")
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control tick."""
+        return round(1.0 / (self.control_hz * self.physics_dt_s))
+
+    @property
+    def max_ticks(self) -> int:
+        """Control ticks before the time limit truncates an episode."""
+        return round(self.time_limit_s * self.control_hz)
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """(width, height) of both camera images, as ``upp.prompt.Prompt.image_size``."""
+        return (int(self.image_width_px), int(self.image_height_px))

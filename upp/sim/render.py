@@ -1,0 +1,54 @@
+"""Offscreen rendering of the two cameras, RGB and object segmentation, kept apart from physics.
+
+The GL backend comes from ``MUJOCO_GL`` (``egl`` works on CPU here through Mesa; ``osmesa``
+needs ``libosmesa6``). One ``mujoco.Renderer`` serves both cameras; it is released by ``close``.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from upp.sim.config import RenderConfig
+from upp.sim.scene import SceneHandles
+
+BACKGROUND = -1
+"""Segmentation value of pixels that show no object."""
+
+
+class SceneRenderer:
+    """Renders ``(H, W, 3) uint8`` images and ``(H, W) int16`` object-index masks of a model."""
+
+    def __init__(
+        self, model: mujoco.MjModel, handles: SceneHandles, width_px: int, height_px: int, cfg: RenderConfig
+    ) -> None:
+        self._renderer = mujoco.Renderer(model, height=height_px, width=width_px)
+        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = bool(cfg.shadows)
+        self._cfg = cfg
+        self._handles = handles
+        # Geom id -> object index (or BACKGROUND), for segmentation renders.
+        self._geom_to_object = np.full(model.ngeom + 1, BACKGROUND, dtype=np.int16)
+        self._geom_to_object[handles.object_geom] = np.arange(len(handles.object_geom), dtype=np.int16)
+
+    def rgb(self, data: mujoco.MjData, camera: int) -> np.ndarray:
+        """(H, W, 3) uint8 colour image from camera id ``camera``."""
+        self._renderer.update_scene(data, camera=camera)
+        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = bool(self._cfg.shadows)
+        return self._renderer.render()
+
+    def segmentation(self, data: mujoco.MjData, camera: int) -> np.ndarray:
+        """(H, W) int16 object index per pixel, ``BACKGROUND`` (-1) where no object is seen."""
+        self._renderer.enable_segmentation_rendering()
+        try:
+            self._renderer.update_scene(data, camera=camera)
+            seg = self._renderer.render()
+        finally:
+            self._renderer.disable_segmentation_rendering()
+        ids, types = seg[..., 0], seg[..., 1]
+        is_geom = (types == int(mujoco.mjtObj.mjOBJ_GEOM)) & (ids >= 0)
+        out = np.full(ids.shape, BACKGROUND, dtype=np.int16)
+        out[is_geom] = self._geom_to_object[ids[is_geom]]
+        return out
+
+    def close(self) -> None:
+        self._renderer.close()

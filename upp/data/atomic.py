@@ -52,6 +52,7 @@ class Transaction:
         self.staging = self.root / STAGING_DIR
         self.staging.mkdir(parents=True, exist_ok=True)
         self._moves: list[tuple[Path, str]] = []
+        self._decided = False  # the journal is on disk
         self._done = False
 
     def stage(self, target: str) -> Path:
@@ -78,13 +79,22 @@ class Transaction:
             "moves": [[tmp.name, target] for tmp, target in self._moves],
         }
         _write_json_durable(self.staging / JOURNAL_NAME, journal)
+        self._decided = True
         _apply(self.root, journal)
         self._done = True
 
+    @property
+    def decided(self) -> bool:
+        """True once the journal is on disk (the commit will complete, now or at recovery)."""
+        return self._decided
+
     def abort(self) -> None:
-        """Delete the staged files; the targets are untouched."""
-        for tmp, _ in self._moves:
-            tmp.unlink(missing_ok=True)
+        """Delete the staged files if the commit was not decided yet; the targets are untouched.
+        Once the journal exists the commit can only go forward (:func:`recover`), so this keeps
+        the staged files."""
+        if not self._decided:
+            for tmp, _ in self._moves:
+                tmp.unlink(missing_ok=True)
         self._done = True
 
 

@@ -371,11 +371,12 @@ class LeRobotReader:
                 want = start + np.arange(n) / fps
                 bad = np.flatnonzero(_nearest_gap_s(times, want) > layout.TIMESTAMP_TOLERANCE_S)
                 if len(bad):
+                    last_s = times[-1] if len(times) else -np.inf
+                    why = "truncated?" if want[bad[0]] > last_s else "mismatched timestamps"
                     raise DatasetError(
                         path,
                         f"episode {e}: no frame at {want[bad[0]]:.4f} s (frame {int(bad[0])} of {n}); the file "
-                        f"holds {len(times)} frames up to {times[-1] if len(times) else 0:.4f} s "
-                        "(mismatched frame counts or timestamps)",
+                        f"holds {len(times)} frames up to {max(last_s, 0.0):.4f} s ({why})",
                     )
                 if decode:
                     for _ in self.episode_frames(key, e):

@@ -1,5 +1,9 @@
 """Shuffling that depends only on (seed, epoch), so a run resumed from a checkpoint sees the same
-batches as an uninterrupted one. Lightning calls ``set_epoch`` at every epoch start."""
+batches as an uninterrupted one. Lightning calls ``set_epoch`` at every epoch start.
+
+DataLoaders should also get their own ``generator`` (:func:`loader_generator`): otherwise every new
+iterator draws its worker base seed from the global RNG, and when iterators are created (around
+validation and checkpointing) changes the training noise that follows."""
 
 from __future__ import annotations
 
@@ -26,3 +30,8 @@ class EpochShuffleSampler(Sampler[int]):
     def __iter__(self) -> Iterator[int]:
         g = torch.Generator().manual_seed(self.seed + self.epoch)
         return iter(torch.randperm(self.n, generator=g).tolist())
+
+
+def loader_generator(seed: int) -> torch.Generator:
+    """A DataLoader generator, so that iterators leave the global RNG alone."""
+    return torch.Generator().manual_seed(int(seed))

@@ -14,7 +14,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from upp import keys
-from upp.data.sampler import EpochShuffleSampler
+from upp.data.sampler import EpochShuffleSampler, loader_generator
 from upp.prompt import TASKS, Prompt, task_index
 
 _WORKSPACE_X_M = (0.15, 0.45)
@@ -158,8 +158,18 @@ class SyntheticDataModule(L.LightningDataModule):
     def train_dataloader(self) -> DataLoader:
         sampler = EpochShuffleSampler(len(self.train_set), seed=self.seed)
         return DataLoader(
-            self.train_set, self.batch_size, sampler=sampler, num_workers=self.num_workers, drop_last=True
+            self.train_set,
+            self.batch_size,
+            sampler=sampler,
+            num_workers=self.num_workers,
+            drop_last=True,
+            generator=loader_generator(self.seed),
         )
 
     def val_dataloader(self) -> DataLoader:
-        return DataLoader(self.val_set, self.batch_size, num_workers=self.num_workers)
+        return DataLoader(
+            self.val_set,
+            self.batch_size,
+            num_workers=self.num_workers,
+            generator=loader_generator(self.seed + 1),
+        )

@@ -41,6 +41,7 @@ from upp import keys
 from upp.data import layout, stats
 from upp.data.atomic import Transaction, recover
 from upp.data.episode import Episode, MetadataValue, validate_episode
+from upp.data.episodes_table import EpisodesTable
 from upp.data.video import VideoOptions, concat_videos, encode_video, probe_video
 
 _CODEC_NAMES = {"libsvtav1": "av1", "h264": "h264"}  # encoder -> codec name stored in info.json
@@ -103,11 +104,11 @@ class LeRobotWriter:
         self.video = video or VideoOptions()
         self._lock_fd: int | None = None
         self._buffer: dict[str, list[np.ndarray]] = {}
+        self._broken = False
         self.root.mkdir(parents=True, exist_ok=True)
         self._acquire_lock()
         try:
-            if recover(self.root):
-                pass  # an interrupted commit was completed; its episode is kept
+            self.recovered_commit = recover(self.root)  # True: an interrupted commit was finished
             if (self.root / layout.INFO_PATH).exists():
                 self._resume(features, int(fps))
             else:
@@ -185,8 +186,7 @@ class LeRobotWriter:
         self.tasks: dict[str, int] = {}
         self._stats: dict[str, stats.Stats] | None = None
         self._seeds: set[tuple[str, int]] = set()
-        self._episode_rows: list[dict] = []  # rows of the current meta/episodes file
-        self._episodes_file = (0, 0)
+        self._episodes = EpisodesTable()
         self._data_file = (0, 0)
         self._data_table: pa.Table | None = None
         self._video_files: dict[str, tuple[int, int]] = {k: (0, 0) for k in self.video_keys}
@@ -218,8 +218,7 @@ class LeRobotWriter:
             if s is not None and not pd.isna(s)
         }
         last = eps.iloc[-1]
-        self._episodes_file = (int(last["meta/episodes/chunk_index"]), int(last["meta/episodes/file_index"]))
-        self._episode_rows = pq.read_table(self.root / layout.episodes_path(*self._episodes_file)).to_pylist()
+        self._episodes = EpisodesTable.load(self.root)
         self._data_file = (int(last["data/chunk_index"]), int(last["data/file_index"]))
         self._data_table = pq.read_table(self.root / layout.data_path(self.info, *self._data_file))
         self._video_files = {
@@ -288,6 +287,10 @@ class LeRobotWriter:
         """Validate and atomically commit ``episode``; returns its episode index."""
         if self._lock_fd is None:
             raise RuntimeError("writer is closed")
+        if self._broken:
+            raise RuntimeError(
+                f"a commit to {self.root} failed half-way; close and reopen the writer to finish it"
+            )
         own = {k: v for k, v in self.info["features"].items() if k not in layout.DEFAULT_FEATURES}
         validate_episode(episode, own)
         if episode.scene_seed is not None and (episode.task, int(episode.scene_seed)) in self._seeds:
@@ -335,9 +338,11 @@ class LeRobotWriter:
             for feature, st in ep_stats.items():
                 for name, value in st.items():
                     row[f"stats/{feature}/{name}"] = np.asarray(value).tolist()
-            rows, ep_file = self._next_episode_rows(row)
-            row["meta/episodes/chunk_index"], row["meta/episodes/file_index"] = ep_file
-            _write_rows(rows, tx.stage(layout.episodes_path(*ep_file)))
+            episodes, _, tables = self._episodes.with_row(
+                row, self.info["data_files_size_in_mb"], self.info["chunks_size"]
+            )
+            for file, table in tables.items():
+                pq.write_table(table, tx.stage(layout.episodes_path(*file)), compression="snappy")
             agg = ep_stats if self._stats is None else stats.aggregate([self._stats, ep_stats])
             _json_dump_atomic_content(stats.to_json(agg), tx.stage(layout.STATS_PATH))
             info = copy.deepcopy(self.info)
@@ -348,11 +353,12 @@ class LeRobotWriter:
             _json_dump_atomic_content(info, tx.stage(layout.INFO_PATH))
             tx.commit()
         except BaseException:
+            self._broken = tx.decided
             tx.abort()
             raise
         # The commit is on disk: update the in-memory state to match.
         self.info, self.tasks, self._stats = info, tasks, agg
-        self._episode_rows, self._episodes_file = rows, ep_file
+        self._episodes = episodes
         self._data_file, self._data_table = self._pending_data
         for key, (file, end_s) in self._pending_video.items():
             self._video_files[key], self._video_end_s[key] = file, end_s
@@ -363,14 +369,12 @@ class LeRobotWriter:
     # ------------------------------------------------------------------ commit pieces
 
     def _metadata_columns(self) -> set[str] | None:
-        if not self._episode_rows and self.num_episodes == 0:
+        """The ``upp/<name>`` metadata columns of the dataset's episodes (None before the first)."""
+        last = self._episodes.last_row
+        if last is None:
             return None
-        sample = self._episode_rows[-1] if self._episode_rows else {}
-        return {
-            k
-            for k in sample
-            if k.startswith(layout.EPISODE_METADATA_PREFIX) and k != layout.SCENE_SEED_COLUMN
-        }
+        prefix = layout.EPISODE_METADATA_PREFIX
+        return {k for k in last if k.startswith(prefix) and k != layout.SCENE_SEED_COLUMN}
 
     def _frame_columns(
         self, episode: Episode, ep_index: int, from_index: int, task_index: int
@@ -452,13 +456,6 @@ class LeRobotWriter:
             out[key] = stats.image_stats(episode.data[key])
         return out
 
-    def _next_episode_rows(self, row: dict) -> tuple[list[dict], tuple[int, int]]:
-        rows, file = self._episode_rows, self._episodes_file
-        est_mb = len(json.dumps(rows[-1]).encode()) * (len(rows) + 1) / 2**20 if rows else 0.0
-        if rows and est_mb >= self.info["data_files_size_in_mb"]:
-            rows, file = [], layout.next_file(*file, self.info["chunks_size"])
-        return [*rows, row], file
-
     # ------------------------------------------------------------------ closing
 
     def close(self) -> None:
@@ -485,12 +482,3 @@ class LeRobotWriter:
 
 def _scalar(v: MetadataValue) -> MetadataValue:
     return v.item() if isinstance(v, np.generic) else v
-
-
-def _write_rows(rows: list[dict], path: Path) -> None:
-    """Write episode rows (dicts) to parquet; columns are the ordered union of the rows' keys."""
-    columns: dict[str, None] = {}
-    for r in rows:
-        columns.update(dict.fromkeys(r))
-    table = pa.table({c: pa.array([r.get(c) for r in rows]) for c in columns})
-    pq.write_table(table, path, compression="snappy")

@@ -42,6 +42,30 @@ def warmup_cosine(
     return torch.optim.lr_scheduler.LambdaLR(optimizer, factor)
 
 
+def _numpy_state_to_plain(state: tuple) -> dict[str, Any]:
+    name, keys_, pos, has_gauss, gauss = state
+    return {
+        "name": name,
+        "keys": torch.from_numpy(keys_.astype(np.int64)),
+        "pos": int(pos),
+        "has_gauss": int(has_gauss),
+        "gauss": float(gauss),
+    }
+
+
+def _numpy_state_from_plain(d: dict[str, Any]) -> tuple:
+    return (d["name"], d["keys"].numpy().astype(np.uint32), d["pos"], d["has_gauss"], d["gauss"])
+
+
+def _python_state_to_plain(state: tuple) -> dict[str, Any]:
+    version, internal, gauss = state
+    return {"version": version, "internal": torch.tensor(internal, dtype=torch.int64), "gauss": gauss}
+
+
+def _python_state_from_plain(d: dict[str, Any]) -> tuple:
+    return (d["version"], tuple(int(x) for x in d["internal"].tolist()), d["gauss"])
+
+
 class EMA(nn.Module):
     """Exponential moving average of a module's parameters (buffers are copied).
 
@@ -172,8 +196,9 @@ class PolicyModule(L.LightningModule):
         checkpoint["upp_rng"] = {
             "torch": torch.get_rng_state(),
             "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
-            "numpy": np.random.get_state(),
-            "python": random.getstate(),
+            # Plain types and tensors only, so the checkpoint loads with torch.load(weights_only=True).
+            "numpy": _numpy_state_to_plain(np.random.get_state()),
+            "python": _python_state_to_plain(random.getstate()),
         }
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
@@ -187,5 +212,5 @@ class PolicyModule(L.LightningModule):
         torch.set_rng_state(rng["torch"])
         if rng["cuda"] and torch.cuda.is_available():
             torch.cuda.set_rng_state_all(rng["cuda"])
-        np.random.set_state(rng["numpy"])
-        random.setstate(rng["python"])
+        np.random.set_state(_numpy_state_from_plain(rng["numpy"]))
+        random.setstate(_python_state_from_plain(rng["python"]))

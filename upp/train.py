@@ -31,9 +31,8 @@ def instantiate_dict(cfg: DictConfig | None, what: str) -> list[Any]:
 
 def run_config(cfg: DictConfig) -> dict[str, Any]:
     """The resolved run config without Hydra's own node (what checkpoints and loggers keep)."""
-    container = OmegaConf.to_container(cfg, resolve=True)
-    container.pop("hydra", None)
-    return container
+    job = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
+    return OmegaConf.to_container(job, resolve=True)
 
 
 def build_module(cfg: DictConfig, datamodule: L.LightningDataModule | None = None) -> PolicyModule:

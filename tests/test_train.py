@@ -1,0 +1,68 @@
+"""train() on the real composed config tree, shrunk: smoke run, checkpoints, exact resume."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import torch
+
+from tests.hydra_utils import compose_config
+from upp.checkpoint import load_policy
+from upp.train import train
+
+TINY = ["experiment=tiny", "trainer.enable_progress_bar=false"]
+
+
+def test_fast_dev_run_smoke(tmp_path: Path):
+    cfg = compose_config("train", [*TINY, "debug=fdr"], output_dir=tmp_path)
+    metrics = train(cfg)
+    assert math.isfinite(metrics["train/loss"]) and math.isfinite(metrics["val/loss"])
+    assert metrics["global_step"] == 1
+
+
+def _run(tmp_path: Path, name: str, extra: list[str]) -> tuple[dict, Path]:
+    out = tmp_path / name
+    # 32 samples / batch 8 = 4 steps per epoch; the schedule is fixed at 8 steps for every run.
+    cfg = compose_config(
+        "train",
+        [*TINY, "logger=csv", "data.train_size=32", "optim.scheduler.total_steps=8", *extra],
+        output_dir=out,
+    )
+    return train(cfg), out
+
+
+def _weights(path: Path) -> dict[str, torch.Tensor]:
+    return torch.load(path, map_location="cpu", weights_only=False)["state_dict"]
+
+
+def test_resume_continues_exactly(tmp_path: Path):
+    """Two epochs straight == one epoch, stop, resume from last.ckpt for the second (bit for bit)."""
+    epochs = ["trainer.max_steps=-1"]
+    straight, _ = _run(tmp_path, "straight", [*epochs, "trainer.max_epochs=2"])
+    first, _ = _run(tmp_path, "first", [*epochs, "trainer.max_epochs=1"])
+    assert first["global_step"] == 4 and first["last_checkpoint"]
+    resumed, _ = _run(
+        tmp_path, "resumed", [*epochs, "trainer.max_epochs=2", f"ckpt_path={first['last_checkpoint']}"]
+    )
+    assert resumed["global_step"] == 8
+    a, b = _weights(Path(straight["last_checkpoint"])), _weights(Path(resumed["last_checkpoint"]))
+    assert a.keys() == b.keys()
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0, msg=f"{k} differs after resume")
+    assert resumed["train/loss"] == straight["train/loss"]
+
+
+def test_checkpoint_rebuilds_the_ema_policy(tmp_path: Path):
+    metrics, _ = _run(tmp_path, "run", ["trainer.max_steps=4"])
+    ckpt = Path(metrics["last_checkpoint"])
+    assert not list(ckpt.parent.glob("*.tmp")), "atomic save left a temporary file"
+    policy, cfg = load_policy(ckpt)
+    assert cfg["shape"]["image_height"] == 48
+    state = _weights(ckpt)
+    ema = {k.removeprefix("ema.module."): v for k, v in state.items() if k.startswith("ema.module.")}
+    for k, v in policy.state_dict().items():
+        torch.testing.assert_close(v, ema[k])
+    raw, _ = load_policy(ckpt, use_ema=False)
+    differs = any(not torch.equal(v, raw.state_dict()[k]) for k, v in policy.state_dict().items())
+    assert differs, "EMA weights should differ from the raw weights after training"

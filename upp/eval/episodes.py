@@ -27,12 +27,14 @@ GoalImageFn = Callable[[Any, dict[str, Any]], np.ndarray]
 @dataclass(frozen=True)
 class EpisodeSpec:
     """Which episode to run: a scene preset (e.g. ``table1/grouping``), an evaluation seed, the
-    prompt source (``human`` or ``vlm``), and whether to record a video."""
+    prompt source (``human`` or ``vlm``), whether to record a video, and the suite row it counts
+    for (``group``, default: the setting)."""
 
     setting: str
     seed: int
     prompt_kind: str = "human"
     record_video: bool = False
+    group: str = ""
 
     def __post_init__(self) -> None:
         if self.prompt_kind not in ("human", "vlm"):

@@ -42,14 +42,16 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> Rat
     return Rate(successes, n, low, high)
 
 
-def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
-    """Per-task success rate (with interval), episode count and mean of every continuous error.
+def summarize(records: Iterable[Mapping[str, Any]], key: str = "task") -> dict[str, dict[str, Any]]:
+    """Per-``key`` (task, or suite row) success rate with its interval, episode count, mean length
+    and mean of every continuous error.
 
-    Each record needs ``task`` and ``success``; numeric entries of its ``errors`` mapping are averaged.
+    Each record needs ``key`` (falling back to ``task`` when empty) and ``success``; numeric
+    entries of its ``errors`` mapping are averaged.
     """
     by_task: dict[str, list[Mapping[str, Any]]] = defaultdict(list)
     for r in records:
-        by_task[str(r["task"])].append(r)
+        by_task[str(r.get(key) or r["task"])].append(r)
     out: dict[str, dict[str, Any]] = {}
     for task, rs in sorted(by_task.items()):
         rate = wilson_interval(sum(bool(r["success"]) for r in rs), len(rs))

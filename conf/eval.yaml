@@ -1,0 +1,27 @@
+# Root config of `upp-eval`: a checkpoint (or an exported TorchScript file) on a rollout suite.
+#   upp-eval checkpoint=outputs/runs/train/<run>/checkpoints/last.ckpt eval/suite=table1
+#   upp-eval checkpoint=policy.pt eval/suite=table2 prompt_kind=vlm n_envs=2
+defaults:
+  - _self_
+  - paths: default
+  - env: default
+  - eval/suite@suite: table1
+  - hydra: default
+
+task_name: eval
+# A .ckpt written by upp-train, or a .pt written by upp-export.
+checkpoint: ???
+# Who clicks the prompt: human (near the visible centroid) or vlm (anywhere on the object).
+prompt_kind: human
+# Parallel environment processes (gymnasium AsyncVectorEnv).
+n_envs: 2
+device: cpu
+use_ema: true
+# Override the policy's guidance scale / solver steps (null: as trained).
+cfg_scale: null
+num_inference_steps: null
+# Episodes per setting recorded as mp4 (prompt drawn).
+videos_per_setting: 1
+# Offset into the evaluation seed stream (eval seeds never coincide with training scenes).
+seed_offset: 0
+output_dir: ${paths.output_dir}

@@ -1,0 +1,15 @@
+# A LeRobot v3.0 dataset on disk (written by `upp-collect` or by LeRobot's own recording tools).
+# Frames are decoded once into a memory-mapped cache at the training resolution (under cache_root).
+# Single-task baselines: data.tasks=displacement (or a list: data.tasks=[grouping,singulation]).
+_target_: upp.data.datamodule.PushDataModule
+root: ${paths.data_dir}/push
+tasks: all
+val_fraction: 0.1
+batch_size: 32
+num_workers: 4
+n_obs_steps: ${shape.n_obs_steps}
+horizon: ${shape.horizon}
+image_height: ${shape.image_height}
+image_width: ${shape.image_width}
+seed: ${seed}
+cache_root: ${paths.outputs_dir}/cache

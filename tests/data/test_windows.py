@@ -1,0 +1,177 @@
+"""Training windows: edge padding, goals, splits, task filtering, statistics, the frame cache."""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from tests.data.conftest import HW, LEROBOT_FIXTURE, make_episode, write_dataset
+from upp import keys
+from upp.data.cache import FrameCache
+from upp.data.datamodule import PushDataModule
+from upp.data.reader import LeRobotReader
+from upp.data.windows import episode_table, split_episodes
+from upp.data.writer import LeRobotWriter
+from upp.prompt import TASKS, Prompt
+
+T_OBS, T_PRED = 3, 5
+
+
+def datamodule(root: Path, tmp_path: Path, **kwargs) -> PushDataModule:
+    args = dict(
+        val_fraction=0.0,
+        batch_size=4,
+        num_workers=0,
+        n_obs_steps=T_OBS,
+        horizon=T_PRED,
+        image_height=HW[0],
+        image_width=HW[1],
+        cache_root=tmp_path / "cache",
+    )
+    dm = PushDataModule(root, **{**args, **kwargs})
+    dm.setup("fit")
+    return dm
+
+
+def test_windows_pad_by_repeating_the_edge_frames(dataset, episodes, tmp_path):
+    dm = datamodule(dataset, tmp_path)
+    ds = dm.train_set
+    assert len(ds) == sum(ep.length for ep in episodes)
+    first = 0
+    for ep in episodes:
+        n = ep.length
+        for t in (0, 1, n - 2, n - 1):
+            s = ds[first + t]
+            obs_t = np.clip(np.arange(t - T_OBS + 1, t + 1), 0, n - 1)
+            act_t = np.arange(t, t + T_PRED)
+            np.testing.assert_array_equal(s[keys.STATE].numpy(), ep.data[keys.STATE][obs_t])
+            np.testing.assert_array_equal(s[keys.ENV_STATE].numpy(), ep.data[keys.ENV_STATE][obs_t])
+            np.testing.assert_array_equal(
+                s[keys.ACTION].numpy(), ep.data[keys.ACTION][np.minimum(act_t, n - 1)]
+            )
+            np.testing.assert_array_equal(s[keys.ACTION_IS_PAD].numpy(), act_t >= n)
+            cache = ds.frames[keys.IMAGE_TABLE]
+            np.testing.assert_array_equal(s[keys.IMAGE_TABLE].numpy(), cache[first + obs_t])
+            np.testing.assert_array_equal(
+                s[keys.IMAGE_WRIST].numpy(), ds.frames[keys.IMAGE_WRIST][first + obs_t]
+            )
+            np.testing.assert_array_equal(s[keys.GOAL_IMAGE].numpy(), cache[first + n - 1])
+            assert int(s[keys.TASK_INDEX]) == TASKS.index(ep.task)
+        first += n
+
+
+def test_batches_have_the_keys_and_shapes_of_upp_keys(dataset, tmp_path):
+    dm = datamodule(dataset, tmp_path, val_fraction=0.2, batch_size=6)
+    batch = next(iter(dm.train_dataloader()))
+    h, w = HW
+    expected = {
+        keys.IMAGE_TABLE: ((6, T_OBS, 3, h, w), torch.uint8),
+        keys.IMAGE_WRIST: ((6, T_OBS, 3, h, w), torch.uint8),
+        keys.STATE: ((6, T_OBS, 7), torch.float32),
+        keys.ENV_STATE: ((6, T_OBS, keys.ENV_STATE_DIM), torch.float32),
+        keys.GOAL: ((6, 8), torch.float32),
+        keys.GOAL_IMAGE: ((6, 3, h, w), torch.uint8),
+        keys.ACTION: ((6, T_PRED, 7), torch.float32),
+        keys.ACTION_IS_PAD: ((6, T_PRED), torch.bool),
+        keys.TASK_INDEX: ((6,), torch.int64),
+    }
+    assert set(batch) == set(expected)
+    for k, (shape, dtype) in expected.items():
+        assert tuple(batch[k].shape) == shape and batch[k].dtype == dtype, k
+    assert next(iter(dm.val_dataloader()))[keys.ACTION].shape[1:] == (T_PRED, 7)
+
+
+def test_cached_frames_are_the_decoded_videos(dataset, episodes, tmp_path):
+    reader = LeRobotReader(dataset)
+    cache = FrameCache.build_or_load(reader, keys.IMAGE_TABLE, *HW, tmp_path / "c")
+    assert cache.shape == (reader.num_frames, 3, *HW)
+    original = np.concatenate([ep.data[keys.IMAGE_TABLE] for ep in episodes]).transpose(0, 3, 1, 2)
+    assert np.abs(cache[:].astype(int) - original).mean() < 3.0
+    small = FrameCache.build_or_load(reader, keys.IMAGE_TABLE, HW[0] // 2, HW[1] // 2, tmp_path / "c")
+    assert small.shape == (reader.num_frames, 3, HW[0] // 2, HW[1] // 2)
+    clone = pickle.loads(pickle.dumps(cache))  # DataLoader workers receive it by path
+    np.testing.assert_array_equal(clone[[3, 1]], cache[[3, 1]])
+
+
+def test_cache_is_reused_and_rebuilt_when_the_dataset_changes(dataset, tmp_path):
+    path = FrameCache.build_or_load(LeRobotReader(dataset), keys.IMAGE_WRIST, *HW, tmp_path / "c").path
+    mtime = path.stat().st_mtime_ns
+    FrameCache.build_or_load(LeRobotReader(dataset), keys.IMAGE_WRIST, *HW, tmp_path / "c")
+    assert path.stat().st_mtime_ns == mtime  # up to date: not decoded again
+    with LeRobotWriter(dataset) as writer:
+        writer.add_episode(make_episode(40, 4))
+    reader = LeRobotReader(dataset)
+    rebuilt = FrameCache.build_or_load(reader, keys.IMAGE_WRIST, *HW, tmp_path / "c")
+    assert rebuilt.shape[0] == reader.num_frames and path.stat().st_mtime_ns != mtime
+
+
+def test_goal_vector_follows_the_prompt_to_the_training_resolution(dataset, episodes, tmp_path):
+    """Training at half the width: pixels are rescaled, so the normalized goal keeps u1 / (W, H),
+    and a singulation direction turns as the image is squeezed."""
+    dm = datamodule(dataset, tmp_path, image_height=HW[0], image_width=HW[1] // 2)
+    table = dm.train_set.table
+    for e, ep in enumerate(episodes):
+        u = ep.data[keys.PROMPT][0]
+        prompt = Prompt(ep.task, (u[0], u[1]), (u[2], u[3]), (HW[1], HW[0]))
+        expected = prompt.resized((HW[1] // 2, HW[0])).goal_vector()
+        np.testing.assert_allclose(table.goals[e], expected, rtol=1e-6)
+        np.testing.assert_allclose(table.goals[e][4:6], [u[0] / HW[1], u[1] / HW[0]], rtol=1e-6)
+        if ep.task == "singulation":  # (7, -3) px becomes (3.5, -3): a different unit vector
+            np.testing.assert_allclose(
+                table.goals[e][6:8], np.array([3.5, -3.0]) / np.hypot(3.5, 3.0), rtol=1e-5
+            )
+
+
+def test_split_is_by_episode_disjoint_seeded_and_stratified():
+    tasks = [TASKS[i % 3] for i in range(30)]
+    eps = np.arange(30)
+    train, val = split_episodes(eps, tasks, 0.2, seed=0)
+    assert set(train) | set(val) == set(eps) and not set(train) & set(val)
+    assert sorted(tasks[e] for e in val) == sorted(TASKS * 2)  # 2 of the 10 of each skill
+    again, _ = split_episodes(eps, tasks, 0.2, seed=0)
+    other, _ = split_episodes(eps, tasks, 0.2, seed=1)
+    np.testing.assert_array_equal(train, again)
+    assert not np.array_equal(train, other)
+    with pytest.raises(ValueError, match="val_fraction"):
+        split_episodes(eps, tasks, 1.0, seed=0)
+
+
+def test_train_and_val_windows_come_from_disjoint_episodes(tmp_path):
+    root = write_dataset(tmp_path / "ds", [make_episode(s, 4 + s % 3) for s in range(9)])
+    dm = datamodule(root, tmp_path, val_fraction=0.34)
+    train_eps, val_eps = set(dm.train_set.episodes), set(dm.val_set.episodes)
+    assert train_eps and val_eps and not train_eps & val_eps
+    assert len(val_eps) == 3  # one per skill
+    val_states = torch.cat([b[keys.STATE][:, -1, 0] for b in dm.val_dataloader()])
+    assert set((val_states.numpy() // 100).astype(int)) == val_eps  # state[0] = 100 * seed + t
+
+
+def test_task_filtering_and_stats_on_the_train_split_only(dataset, episodes, tmp_path):
+    dm = datamodule(dataset, tmp_path, tasks=["grouping"])
+    kept = [e for e, ep in enumerate(episodes) if ep.task == "grouping"]
+    assert list(dm.train_set.episodes) == kept
+    assert all(
+        int(dm.train_set[i][keys.TASK_INDEX]) == TASKS.index("grouping") for i in range(len(dm.train_set))
+    )
+    action = np.concatenate([episodes[e].data[keys.ACTION] for e in kept]).astype(np.float64)
+    st = dm.stats[keys.ACTION]
+    np.testing.assert_allclose(st["min"], action.min(0), rtol=1e-6)
+    np.testing.assert_allclose(st["max"], action.max(0), rtol=1e-6)
+    np.testing.assert_allclose(st["mean"], action.mean(0), rtol=1e-6)
+    np.testing.assert_allclose(st["std"], action.std(0), rtol=1e-5)
+    with pytest.raises(ValueError, match="task must be one of"):
+        PushDataModule(dataset, tasks=["pushing"])
+
+
+def test_trains_on_a_dataset_written_by_lerobot(tmp_path):
+    dm = datamodule(LEROBOT_FIXTURE, tmp_path, image_height=24, image_width=32)
+    batch = next(iter(dm.train_dataloader()))
+    assert batch[keys.IMAGE_TABLE].shape == (4, T_OBS, 3, 24, 32)
+    table = episode_table(
+        LeRobotReader(LEROBOT_FIXTURE), np.array([[10, 20, 30, 40]] * 22, np.float32), (24, 32)
+    )
+    np.testing.assert_allclose(table.goals[0][4:], [10 / 64, 20 / 48, 30 / 64, 40 / 48], rtol=1e-6)

@@ -1,0 +1,210 @@
+"""Training windows over a LeRobot dataset: T_obs past observations and T_pred future actions.
+
+A sample is a frame ``t`` of an episode of length ``L`` (every frame is a sample):
+
+- observations at ``t - T_obs + 1 .. t`` (images, state, env state); indices before the episode's
+  first frame repeat the first frame;
+- actions ``a_t .. a_{t + T_pred - 1}``; indices past the last frame repeat the last action and are
+  flagged in ``ACTION_IS_PAD`` (the loss ignores them);
+- ``GOAL`` is the episode's prompt goal vector (``upp.prompt``), with the prompt pixels rescaled
+  from the recorded prompt image size to the training resolution; ``GOAL_IMAGE`` is the episode's
+  last table frame; ``TASK_INDEX`` indexes ``upp.prompt.TASKS``.
+
+Batches are gathered with one fancy-indexed read per key (:meth:`WindowDataset.__getitems__`), so a
+DataLoader should use :func:`collate_batch` as its ``collate_fn``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from upp import keys
+from upp.data.cache import FrameCache
+from upp.data.reader import DatasetError, LeRobotReader
+from upp.prompt import TASKS, Prompt
+
+LOW_DIM_KEYS: tuple[str, ...] = (keys.STATE, keys.ACTION, keys.ENV_STATE)
+
+
+@dataclass(frozen=True)
+class EpisodeTable:
+    """Per-episode facts the windows need, for the whole dataset (index = episode index)."""
+
+    starts: np.ndarray  # (E,) global index of each episode's first frame
+    lengths: np.ndarray  # (E,)
+    tasks: tuple[str, ...]  # (E,) task strings
+    goals: np.ndarray  # (E, 8) float32 goal vectors at the training resolution
+    task_indices: np.ndarray  # (E,) int64 index into upp.prompt.TASKS
+
+
+def prompt_image_size(reader: LeRobotReader) -> tuple[int, int]:
+    """(width, height) of the image the prompt pixels refer to: ``features[PROMPT]["info"]`` if
+    recorded, else the table camera's resolution."""
+    info = reader.features.get(keys.PROMPT, {}).get("info", {})
+    if "image_width_px" in info and "image_height_px" in info:
+        return int(info["image_width_px"]), int(info["image_height_px"])
+    if keys.IMAGE_TABLE in reader.features:
+        h, w = reader.features[keys.IMAGE_TABLE]["shape"][:2]
+        return int(w), int(h)
+    raise DatasetError(
+        reader.root / "meta/info.json", f"cannot tell the prompt image size (no {keys.IMAGE_TABLE})"
+    )
+
+
+def episode_table(reader: LeRobotReader, prompts_px: np.ndarray, image_hw: tuple[int, int]) -> EpisodeTable:
+    """Goal vectors and task indices of every episode; ``prompts_px`` is the (N, 4) prompt column."""
+    starts = reader.episodes["dataset_from_index"].to_numpy().astype(np.int64)
+    lengths = reader.episodes["length"].to_numpy().astype(np.int64)
+    tasks = tuple(reader.episode_tasks())
+    size = prompt_image_size(reader)
+    train_size = (int(image_hw[1]), int(image_hw[0]))
+    goals = np.zeros((len(starts), 8), np.float32)
+    task_indices = np.zeros(len(starts), np.int64)
+    for e, (start, task) in enumerate(zip(starts, tasks, strict=True)):
+        if task not in TASKS:
+            raise DatasetError(
+                reader.root / "meta/tasks.parquet",
+                f"episode {e} has task {task!r}; upp trains on the skills {list(TASKS)}",
+            )
+        u = prompts_px[start]
+        try:
+            prompt = Prompt(task, (float(u[0]), float(u[1])), (float(u[2]), float(u[3])), size)
+        except ValueError as err:
+            raise DatasetError(reader.root / "data", f"episode {e}: bad prompt {u.tolist()}: {err}") from err
+        goals[e] = prompt.resized(train_size).goal_vector()
+        task_indices[e] = TASKS.index(task)
+    return EpisodeTable(starts, lengths, tasks, goals, task_indices)
+
+
+def select_episodes(table: EpisodeTable, tasks: Sequence[str]) -> np.ndarray:
+    """Indices of the episodes whose task is in ``tasks``."""
+    return np.array([e for e, t in enumerate(table.tasks) if t in set(tasks)], dtype=np.int64)
+
+
+def split_episodes(
+    episodes: np.ndarray, tasks: Sequence[str], val_fraction: float, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Seeded train/val split by episode, stratified by task: each task gives
+    ``round(val_fraction * n_task)`` of its episodes to validation (at least one when
+    ``val_fraction > 0`` and the task has two or more). Returns sorted (train, val) indices."""
+    if not 0.0 <= val_fraction < 1.0:
+        raise ValueError(f"val_fraction must be in [0, 1), got {val_fraction}")
+    rng = np.random.default_rng(seed)
+    train, val = [], []
+    by_task: dict[str, list[int]] = {}
+    for e in episodes:
+        by_task.setdefault(tasks[int(e)], []).append(int(e))
+    for task in sorted(by_task):
+        eps = rng.permutation(by_task[task])
+        n_val = round(val_fraction * len(eps))
+        if val_fraction > 0 and len(eps) >= 2:
+            n_val = max(n_val, 1)
+        n_val = min(n_val, len(eps) - 1)
+        val.extend(eps[:n_val].tolist())
+        train.extend(eps[n_val:].tolist())
+    return np.array(sorted(train), dtype=np.int64), np.array(sorted(val), dtype=np.int64)
+
+
+def normalization_stats(arrays: Mapping[str, np.ndarray], table: EpisodeTable, episodes: np.ndarray) -> dict:
+    """``{key: {min, max, mean, std}}`` (float32 tensors of shape (D,)) over every frame of
+    ``episodes``, for the low-dimensional keys."""
+    rows = np.concatenate([np.arange(table.starts[e], table.starts[e] + table.lengths[e]) for e in episodes])
+    out = {}
+    for key in LOW_DIM_KEYS:
+        x = torch.from_numpy(np.asarray(arrays[key][rows], dtype=np.float64))
+        out[key] = {
+            "min": x.min(0).values.float(),
+            "max": x.max(0).values.float(),
+            "mean": x.mean(0).float(),
+            "std": x.std(0, correction=0).float(),
+        }
+    return out
+
+
+class WindowDataset(Dataset):
+    """Windows over the frames of ``episodes`` (see the module docstring for their content).
+
+    Args:
+        arrays: (N, D) arrays of every frame of the dataset for ``LOW_DIM_KEYS``.
+        frames: camera key -> :class:`FrameCache` (N, 3, H, W) at the training resolution.
+        table: the dataset's :class:`EpisodeTable`.
+        episodes: the episode indices this dataset draws from (a split, a task subset).
+        n_obs_steps, horizon: T_obs and T_pred.
+    """
+
+    def __init__(
+        self,
+        arrays: Mapping[str, np.ndarray],
+        frames: Mapping[str, FrameCache],
+        table: EpisodeTable,
+        episodes: np.ndarray,
+        n_obs_steps: int,
+        horizon: int,
+    ) -> None:
+        if n_obs_steps < 1 or horizon < 1:
+            raise ValueError(f"n_obs_steps and horizon must be >= 1, got {n_obs_steps}, {horizon}")
+        if len(episodes) == 0:
+            raise ValueError("a window dataset needs at least one episode")
+        missing = [k for k in (*LOW_DIM_KEYS,) if k not in arrays] + [
+            k for k in keys.CAMERAS if k not in frames
+        ]
+        if missing:
+            raise KeyError(f"window dataset is missing {missing}")
+        self.arrays = {k: np.ascontiguousarray(arrays[k], dtype=np.float32) for k in LOW_DIM_KEYS}
+        self.frames = dict(frames)
+        self.table, self.episodes = table, np.asarray(episodes, dtype=np.int64)
+        self.n_obs_steps, self.horizon = n_obs_steps, horizon
+        lengths = table.lengths[self.episodes]
+        self._sample_episode = np.repeat(self.episodes, lengths)  # (M,)
+        self._sample_t = np.concatenate([np.arange(n) for n in lengths])  # (M,)
+
+    def __len__(self) -> int:
+        return len(self._sample_t)
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        batch = self.__getitems__([i])
+        return {k: v[0] for k, v in batch.items()}
+
+    def __getitems__(self, indices: Sequence[int]) -> dict[str, torch.Tensor]:
+        """A whole batch at once (the DataLoader calls this with a batch's indices)."""
+        idx = np.asarray(indices, dtype=np.int64)
+        if idx.size and (idx.min() < -len(self) or idx.max() >= len(self)):
+            raise IndexError(f"sample index out of range [0, {len(self)}): {idx.tolist()[:8]}")
+        ep = self._sample_episode[idx]  # (B,)
+        t = self._sample_t[idx]  # (B,)
+        start, length = self.table.starts[ep], self.table.lengths[ep]
+        obs_t = np.clip(t[:, None] + np.arange(1 - self.n_obs_steps, 1), 0, None)  # (B, T_obs)
+        obs_rows = start[:, None] + obs_t
+        act_t = t[:, None] + np.arange(self.horizon)  # (B, T_pred)
+        act_pad = act_t >= length[:, None]
+        act_rows = start[:, None] + np.minimum(act_t, length[:, None] - 1)
+        last_rows = start + length - 1  # (B,) the goal image
+        b = len(idx)
+        out: dict[str, torch.Tensor] = {}
+        for cam in keys.CAMERAS:
+            imgs = self.frames[cam][np.ravel(obs_rows)]  # (B * T_obs, 3, H, W)
+            out[cam] = torch.from_numpy(
+                np.ascontiguousarray(imgs).reshape(b, self.n_obs_steps, *imgs.shape[1:])
+            )
+        out[keys.STATE] = torch.from_numpy(self.arrays[keys.STATE][obs_rows])  # (B, T_obs, 7)
+        out[keys.ENV_STATE] = torch.from_numpy(self.arrays[keys.ENV_STATE][obs_rows])  # (B, T_obs, E)
+        out[keys.GOAL] = torch.from_numpy(self.table.goals[ep])  # (B, 8)
+        out[keys.GOAL_IMAGE] = torch.from_numpy(
+            np.ascontiguousarray(self.frames[keys.IMAGE_TABLE][last_rows])
+        )
+        out[keys.ACTION] = torch.from_numpy(self.arrays[keys.ACTION][act_rows])  # (B, T_pred, 7)
+        out[keys.ACTION_IS_PAD] = torch.from_numpy(act_pad)  # (B, T_pred)
+        out[keys.TASK_INDEX] = torch.from_numpy(self.table.task_indices[ep])  # (B,)
+        return out
+
+
+def collate_batch(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """``collate_fn`` for :class:`WindowDataset`: its ``__getitems__`` already returns a batch."""
+    if isinstance(batch, list):  # a sampler that yields single indices to a plain Dataset
+        return torch.utils.data.default_collate(batch)
+    return batch

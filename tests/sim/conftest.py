@@ -17,9 +17,10 @@ def env():
 
 
 def push_scene(theta_rad: float = math.pi / 2, x_m: float = 0.30, y_m: float = 0.0, **obj) -> SceneSpec:
-    """One block ahead of the gripper (which starts at x = 0.20), to be pushed along +x."""
+    """One block ahead of the gripper (which starts at x = 0.20), to be pushed along +x; the
+    displacement goal lies far off the push line so that no push test ends in success."""
     return SceneSpec(
         (ObjectSpec(x_m, y_m, theta_rad, **obj),),
-        TaskSpec("displacement", 0, goal_xy_m=(x_m + 0.1, y_m)),
+        TaskSpec("displacement", 0, goal_xy_m=(0.42, -0.22)),
         ee_start_xy_m=(0.20, y_m),
     )

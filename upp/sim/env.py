@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import replace
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -18,7 +19,7 @@ import numpy as np
 from upp import keys
 from upp.prompt import Prompt
 from upp.sim.camera import Intrinsics, PinholeCamera
-from upp.sim.config import EnvConfig, PromptSamplerConfig
+from upp.sim.config import CameraConfig, EnvConfig
 from upp.sim.geometry import heading_of_axis, normalize_quat, quat_to_mat, wrap_angle, yaw_quat
 from upp.sim.oracles import obj_oracle, pos_oracle
 from upp.sim.predicates import GoalResult, ObjectState, evaluate_goal, object_flags, poses_from_bodies
@@ -98,7 +99,7 @@ class PushEnv(gym.Env):
         prompt = options.get("prompt")
         if prompt is None:
             kind = options.get("prompt_kind", self.config.prompt.kind)
-            sampler = PromptSampler(PromptSamplerConfig(**{**self.config.prompt.__dict__, "kind": kind}))
+            sampler = PromptSampler(replace(self.config.prompt, kind=kind))
             rng = np.random.default_rng(np.random.SeedSequence([scene_seed, 0x9E3779B9]))
             prompt = sampler.sample(scene.task, self._seg0, self._table_cam, rng)
         elif not isinstance(prompt, Prompt):
@@ -124,7 +125,7 @@ class PushEnv(gym.Env):
             self._model, self._handles, cfg.image_width_px, cfg.image_height_px, cfg.render
         )
 
-    def _camera_model(self, cam_id: int, cam_cfg) -> PinholeCamera:
+    def _camera_model(self, cam_id: int, cam_cfg: CameraConfig) -> PinholeCamera:
         d = self._data
         rot = d.cam_xmat[cam_id].reshape(3, 3) @ np.diag([1.0, -1.0, -1.0])  # MuJoCo (x, y up, -z) -> OpenCV
         intr = Intrinsics.from_config(cam_cfg, self.config.image_width_px, self.config.image_height_px)
@@ -182,12 +183,15 @@ class PushEnv(gym.Env):
     def _track(self, target: np.ndarray) -> None:
         """Move the mocap target linearly from the previous target to ``target`` over one tick."""
         m, d, h = self._model, self._data, self._handles
-        start = self._target.copy()
         n = self.config.substeps
-        for k in range(1, n + 1):
-            s = k / n
-            d.mocap_pos[h.mocap] = (*(start[:2] + s * (target[:2] - start[:2])), self.config.ee_height_m)
-            d.mocap_quat[h.mocap] = yaw_quat(start[2] + s * (target[2] - start[2]))
+        s = np.arange(1, n + 1)[:, None] / n  # (n, 1)
+        path = self._target + s * (target - self._target)  # (n, 3) x, y, yaw
+        pos = np.column_stack([path[:, :2], np.full(n, self.config.ee_height_m)])
+        half = path[:, 2] / 2
+        quat = np.column_stack([np.cos(half), np.zeros((n, 2)), np.sin(half)])
+        for k in range(n):
+            d.mocap_pos[h.mocap] = pos[k]
+            d.mocap_quat[h.mocap] = quat[k]
             mujoco.mj_step(m, d)
         self._target = np.array([target[0], target[1], wrap_angle(target[2])])
 

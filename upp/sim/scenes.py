@@ -345,10 +345,8 @@ class SceneSampler:
         for _ in range(_PLACE_TRIES):
             direction = self._push_direction(rng, objs, cluster, src)
             end = np.array([objs[src].x_m, objs[src].y_m]) + s.singulation_push_m * direction
-            others = [o for i, o in enumerate(objs) if i != src]
-            if self._goal_ok(
-                objs[src], end, [o for o in others if o not in [objs[i] for i in cluster]], keepout
-            ):
+            outside_cluster = [o for i, o in enumerate(objs) if i not in cluster]
+            if self._goal_ok(objs[src], end, outside_cluster, keepout):
                 return TaskSpec("singulation", src, direction_xy=(float(direction[0]), float(direction[1])))
         return None
 

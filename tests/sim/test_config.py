@@ -1,0 +1,65 @@
+"""EnvConfig: the Hydra config equals the documented defaults; bad values fail at construction."""
+
+from __future__ import annotations
+
+import pytest
+from hydra.utils import instantiate
+
+from upp.sim import EnvConfig, GoalThresholds, ObjectSpec, PromptSamplerConfig, PushEnv, TaskSpec
+from upp.sim.config import CameraConfig
+
+
+def test_default_yaml_equals_dataclass_defaults(conf_dir):
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(conf_dir / "env"), version_base="1.3"):
+        cfg = instantiate(compose("default"))
+        unseen = instantiate(compose("unseen"))
+    GlobalHydra.instance().clear()
+    assert cfg == EnvConfig()
+    assert unseen.scene == "unseen/mixed" and unseen.scene_split == "eval"
+
+
+def test_env_builds_from_every_env_config(conf_dir):
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    for path in sorted((conf_dir / "env").glob("*.yaml")):
+        GlobalHydra.instance().clear()
+        with initialize_config_dir(config_dir=str(conf_dir / "env"), version_base="1.3"):
+            cfg = instantiate(compose(path.stem))
+        env = PushEnv(cfg)
+        env.close()
+    GlobalHydra.instance().clear()
+
+
+@pytest.mark.parametrize(
+    ("build", "match"),
+    [
+        (lambda: EnvConfig(workspace_x_m=(0.45, 0.15)), "workspace_x_m must be an interval"),
+        (lambda: EnvConfig(physics_dt_s=0.003), "integer number of physics steps"),
+        (lambda: EnvConfig(workspace_y_m=(-0.6, 0.3)), "must lie on the table"),
+        (lambda: EnvConfig(max_step_m=0.0), "max_step_m must be a positive"),
+        (lambda: EnvConfig(scene_split="test"), "scene_split"),
+        (lambda: CameraConfig(pos_m=(0.0, 1.0)), "pos_m must be 3 finite numbers"),
+        (lambda: CameraConfig(attach="arm"), "attach"),
+        (lambda: PromptSamplerConfig(kind="gpt"), "prompt kind must be one of"),
+        (lambda: GoalThresholds(displacement_eps_m=-0.01), "displacement_eps_m"),
+        (lambda: ObjectSpec(0.3, 0.0, float("nan")), "theta_rad must be finite"),
+        (lambda: ObjectSpec(0.3, 0.0, 0.0, mass_kg=0.0), "mass_kg"),
+        (lambda: TaskSpec("displacement", 0), "needs goal_xy_m"),
+        (lambda: TaskSpec("grouping", 1, target_index=1), "distinct"),
+        (lambda: TaskSpec("singulation", 0, direction_xy=(0.0, 0.0)), "non-zero"),
+        (lambda: TaskSpec("pushing", 0), "task must be one of"),
+    ],
+)
+def test_bad_values_are_rejected(build, match):
+    with pytest.raises(ValueError, match=match):
+        build()
+
+
+def test_unknown_scene_preset_fails_at_env_construction():
+    with pytest.raises(ValueError, match="scene preset"):
+        PushEnv(EnvConfig(scene="table9/mixed"))

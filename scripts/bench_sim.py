@@ -29,6 +29,8 @@ def main(argv: list[str] | None = None) -> dict:
     )
     parser.add_argument("--ticks", type=int, default=300)
     parser.add_argument("--resets", type=int, default=10)
+    parser.add_argument("--renders", type=int, default=200)
+    parser.add_argument("--physics-steps", type=int, default=20_000)
     parser.add_argument("--scene", default="table2/displacement_5")
     parser.add_argument("--hq", action="store_true", help="shadows and 4x multisampling")
     parser.add_argument("--cores", type=int, default=1)
@@ -76,18 +78,19 @@ def main(argv: list[str] | None = None) -> dict:
             env.reset(seed=s)
 
     def renders() -> None:
-        for _ in range(200):
+        for _ in range(args.renders):
             env.observe()
 
     env.reset(seed=0)  # warm up GL
     reset_rate, _ = timed(resets, args.resets)
     ticks, ticks_wall = timed(lambda: run_ticks(env.step), args.ticks)
     state_ticks, _ = timed(lambda: run_ticks(env.step_state), args.ticks)
-    render_pairs, _ = timed(renders, 200)
+    render_pairs, _ = timed(renders, args.renders)
 
     model, data = env.model, mujoco.MjData(env.model)
     mujoco.mj_copyData(data, model, env.data)
-    physics, physics_wall = timed(lambda: [mujoco.mj_step(model, data) for _ in range(20_000)], 20_000)
+    n_phys = args.physics_steps
+    physics, physics_wall = timed(lambda: [mujoco.mj_step(model, data) for _ in range(n_phys)], n_phys)
     env.close()
 
     report = {

@@ -98,7 +98,8 @@ Environment (``upp.sim.env``)::
     (tipped, off_table), env.ee_pose() -> (7,) measured, env.ee_target() -> (7,) commanded,
     env.fingertip_positions() -> (2, 3) world (left = +y finger, right), env.obj(u) -> int | None,
     env.pos(u) -> (2,), env.evaluate() -> GoalResult, env.model / env.data (read-only use).
-    ENV_VERSION: bumped whenever the semantics change.
+    ENV_VERSION: bumped whenever the semantics change; registered with gymnasium as ENV_ID
+    ("upp/Push-v1"), so ``gymnasium.make(ENV_ID, config=EnvConfig(...))`` works too.
 
 Oracles and projection (``upp.sim.camera``, ``upp.sim.oracles``)::
 
@@ -152,7 +153,7 @@ from upp.sim.config import (
     RenderConfig,
     wrist_camera_config,
 )
-from upp.sim.env import ENV_VERSION, PushEnv
+from upp.sim.env import ENV_ID, ENV_VERSION, PushEnv
 from upp.sim.geometry import wrap_angle, yaw_diff_mod_pi, yaw_quat
 from upp.sim.oracles import obj_oracle, pos_oracle
 from upp.sim.predicates import ERROR_KEYS, GoalResult, ObjectState, evaluate_goal
@@ -171,6 +172,7 @@ from upp.sim.spec import BLOCK_SIZE_M, UNSEEN_BLOCK_SIZE_M, ObjectSpec, SceneSpe
 
 __all__ = [
     "BLOCK_SIZE_M",
+    "ENV_ID",
     "ENV_VERSION",
     "ERROR_KEYS",
     "MIXTURES",

@@ -32,6 +32,9 @@ from upp.sim.spec import SceneSpec, TaskSpec
 ENV_VERSION = 1
 """Bump when the semantics change (physics, predicates, cameras), so success rates stay comparable."""
 
+ENV_ID = f"upp/Push-v{ENV_VERSION}"
+"""The gymnasium id (registered on import of ``upp.sim``)."""
+
 RESET_OPTIONS = ("scene", "prompt", "prompt_kind")
 SETTLE_S = 0.1
 """Physics time run at reset, gripper still, so objects settle before I0 is taken."""
@@ -56,7 +59,10 @@ class PushEnv(gym.Env):
             {
                 keys.IMAGE_TABLE: image,
                 keys.IMAGE_WRIST: image,
-                keys.STATE: gym.spaces.Box(-np.inf, np.inf, (keys.STATE_DIM,), np.float32),
+                keys.STATE: gym.spaces.Box(
+                    np.array([cfg.table_x_m[0], cfg.table_y_m[0], -0.1, -1, -1, -1, -1], np.float32),
+                    np.array([cfg.table_x_m[1], cfg.table_y_m[1], 0.5, 1, 1, 1, 1], np.float32),
+                ),
             }
         )
         (x0, x1), (y0, y1) = cfg.workspace_x_m, cfg.workspace_y_m
@@ -351,3 +357,7 @@ class PushEnv(gym.Env):
             self._renderer.close()
             self._renderer = None
         super().close()
+
+
+if ENV_ID not in gym.registry:
+    gym.register(id=ENV_ID, entry_point="upp.sim.env:PushEnv")

@@ -129,6 +129,20 @@ def _gripper_body(world: ET.Element, cfg: EnvConfig, scene: SceneSpec) -> None:
         rgba="0.2 0.2 0.22 1",
         mass=_fmt(1e-3),
     )
+    # Bracket from the wrist to the housing, above the lens so that it stays out of the camera's view.
+    bracket_x = (0.035, cam.pos_m[0] - 0.012)
+    ET.SubElement(
+        body,
+        "geom",
+        name="wrist_camera_bracket",
+        type="box",
+        size=_fmt([max(1e-3, (bracket_x[1] - bracket_x[0]) / 2), 0.008, 0.004]),
+        pos=_fmt([(bracket_x[0] + bracket_x[1]) / 2, cam.pos_m[1], cam.pos_m[2] + 0.017]),
+        contype="0",
+        conaffinity="0",
+        rgba="0.2 0.2 0.22 1",
+        mass=_fmt(1e-3),
+    )
     _camera_element(body, WRIST_CAMERA, cam, cfg.image_width_px, cfg.image_height_px)
 
 

@@ -77,8 +77,8 @@ class EvalEnv(gym.Wrapper):
         self.last_record: dict[str, Any] | None = None
         self._episode: EpisodeSpec | None = None
         self._goal: dict[str, np.ndarray] = {}
-        self._frames: list[np.ndarray] = []
-        self._ee_path: list[np.ndarray] = []
+        self._video: Any = None  # upp.viz.EpisodeVideoWriter while recording
+        self._finger_px: list[np.ndarray] = []  # (2, 2) left/right fingertip pixels per tick
         self._done = False
         self._ticks = 0
 
@@ -100,19 +100,44 @@ class EvalEnv(gym.Wrapper):
                 else np.zeros_like(table)
             ),
         }
-        self._frames = [table.copy()] if spec.record_video else []
-        self._ee_path = [np.asarray(obs[keys.STATE][:3]).copy()]
         self._prompt = info["prompt"]
+        self._close_video(keep=False)
+        if spec.record_video and self.video_dir is not None:
+            from upp.viz import EpisodeVideoWriter
+
+            name = f"{spec.setting.replace('/', '_')}_seed{spec.seed}.mp4"
+            self._video = EpisodeVideoWriter(self.video_dir / name, fps=self.env.unwrapped.config.control_hz)
+            self._finger_px = []
+            self._add_frame(obs)
         return {**obs, **self._goal}, info
+
+    def _add_frame(self, obs: dict[str, np.ndarray]) -> None:
+        from upp.viz import compose_frame
+
+        env = self.env.unwrapped
+        self._finger_px.append(env.table_camera.project(env.fingertip_positions()))  # (2, 2)
+        paths = np.stack(self._finger_px, axis=1)  # (2, T, 2)
+        frame = compose_frame(
+            obs[keys.IMAGE_TABLE], obs[keys.IMAGE_WRIST], self._prompt, (paths[0], paths[1])
+        )
+        self._video.add(frame)
+
+    def _close_video(self, keep: bool) -> str | None:
+        video, self._video = self._video, None
+        if video is None:
+            return None
+        if keep:
+            return str(video.close())
+        video.abort()
+        return None
 
     def step(self, action: np.ndarray):
         obs, reward, terminated, truncated, info = self.env.step(action)
         if self._done:  # an idle slot being held in place; nothing to record
             return {**obs, **self._goal}, reward, terminated, truncated, info
         self._ticks += 1
-        self._ee_path.append(np.asarray(obs[keys.STATE][:3]).copy())
-        if self._episode is not None and self._episode.record_video:
-            self._frames.append(obs[keys.IMAGE_TABLE].copy())
+        if self._video is not None:
+            self._add_frame(obs)
         if terminated or truncated:
             self._done = True
             self.last_record = self._record(info, truncated)
@@ -134,14 +159,10 @@ class EvalEnv(gym.Wrapper):
             or ("timeout" if truncated and not info["success"] else ""),
             "errors": {k: float(v) for k, v in info["errors"].items()},
             "length": self._ticks,
-            "video": None,
+            "video": self._close_video(keep=True),
         }
-        if self._frames and self.video_dir is not None:
-            from upp.viz import write_episode_video
-
-            name = f"{self._episode.setting.replace('/', '_')}_seed{self._episode.seed}.mp4"
-            path = self.video_dir / name
-            write_episode_video(self._frames, path, prompt=p, success=record["success"])
-            record["video"] = str(path)
-        self._frames = []
         return record
+
+    def close(self) -> None:
+        self._close_video(keep=False)
+        super().close()

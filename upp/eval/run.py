@@ -68,7 +68,9 @@ def load_for_eval(
             describe=policy.describe(),
         )
     if cfg_scale is not None or num_inference_steps is not None:
-        raise ValueError("cfg_scale / num_inference_steps are fixed inside an exported file; re-export to change them")
+        raise ValueError(
+            "cfg_scale / num_inference_steps are fixed inside an exported file; re-export to change them"
+        )
     from upp.export import exported_chunk_fn, load_exported
 
     module, meta = load_exported(path, device=device)
@@ -77,13 +79,16 @@ def load_for_eval(
         conditioning=meta["conditioning"],
         n_obs_steps=int(meta["n_obs_steps"]),
         n_action_steps=int(meta["n_action_steps"]),
-        image_hw=tuple(meta["inputs"][keys.IMAGE_TABLE]["shape"][-2:]) if keys.IMAGE_TABLE in meta["inputs"]
+        image_hw=tuple(meta["inputs"][keys.IMAGE_TABLE]["shape"][-2:])
+        if keys.IMAGE_TABLE in meta["inputs"]
         else tuple(meta["image_shape"]),
         describe=meta,
     )
 
 
-def suite_episodes(suite: Mapping[str, Any], prompt_kind: str, videos_per_setting: int, seed_offset: int = 0) -> list[EpisodeSpec]:
+def suite_episodes(
+    suite: Mapping[str, Any], prompt_kind: str, videos_per_setting: int, seed_offset: int = 0
+) -> list[EpisodeSpec]:
     """The suite's episodes: ``episodes_per_setting`` evaluation seeds for every setting."""
     n = int(suite["episodes_per_setting"])
     if n <= 0:
@@ -159,4 +164,3 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     print(table)
     log.info("wrote %s", out / f"eval_{cfg.suite.name}.json")
     return result
-

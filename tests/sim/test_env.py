@@ -171,6 +171,10 @@ def test_given_prompt_defines_the_task(env: PushEnv):
         env.reset(seed=0, options={"scene": scene, "prompt": Prompt("grouping", table, u_a, (320, 240))})
     with pytest.raises(ValueError, match="does not match"):
         env.reset(seed=0, options={"scene": scene, "prompt": Prompt("grouping", u_a, u_b, (640, 480))})
+    with pytest.raises(RuntimeError, match="reset"):  # a failed reset leaves no half-made episode
+        env.step(_pose(0.2, 0.0))
+    with pytest.raises(RuntimeError, match="reset"):
+        _ = env.task
 
 
 def test_success_terminates_and_time_limit_truncates():

@@ -75,7 +75,7 @@ class PushEnv(gym.Env):
         self._data: mujoco.MjData | None = None
         self._handles: SceneHandles | None = None
         self._renderer: SceneRenderer | None = None
-        self._done = True
+        self._done, self._ready = True, False
 
     # --------------------------------------------------------------------------------- episodes
     def reset(
@@ -84,6 +84,7 @@ class PushEnv(gym.Env):
         """Start an episode: sample (or take) a scene, settle it, take I0, sample (or take) the
         prompt and resolve the episode's task from it with the oracles."""
         super().reset(seed=seed)
+        self._done, self._ready = True, False  # until this reset completes
         options = dict(options or {})
         unknown = set(options) - set(RESET_OPTIONS)
         if unknown:
@@ -113,7 +114,7 @@ class PushEnv(gym.Env):
         self._prompt = prompt
         self._task = resolve_prompt(prompt, self._seg0, self._table_cam)
         self._tick = 0
-        self._done = False
+        self._done, self._ready = False, True
         return self.observe(), self._info()
 
     def _load(self, scene: SceneSpec) -> None:
@@ -145,7 +146,7 @@ class PushEnv(gym.Env):
 
     def step_state(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One control tick without rendering: (EE pose (7,) float32, reward, terminated, truncated, info)."""
-        if self._data is None or self._done:
+        if self._done:
             raise RuntimeError("the episode is over (or never started): call reset() first")
         target, changed = self._project(action)
         self._track(target)
@@ -235,8 +236,8 @@ class PushEnv(gym.Env):
 
     # ------------------------------------------------------------------------------- accessors
     def _require_scene(self) -> None:
-        if self._data is None:
-            raise RuntimeError("no scene loaded: call reset() first")
+        if not self._ready:
+            raise RuntimeError("no episode is ready (none started, or the last reset failed): call reset()")
 
     @property
     def scene(self) -> SceneSpec:

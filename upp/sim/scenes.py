@@ -37,6 +37,10 @@ _IMAGE_MARGIN_PX = 3.0
 _WRIST_TOP_M = 0.25
 """Top of the gripper's visual parts above the EE point, for the occlusion check."""
 
+Keepout = tuple[np.ndarray, np.ndarray]
+"""The gripper's start footprint (4, 2) and its image bounding box [u0, v0, u1, v1]."""
+Rng = np.random.Generator
+
 
 @dataclass(frozen=True)
 class ObjectDistribution:
@@ -170,7 +174,7 @@ class SceneSampler:
         xy = np.array([rng.uniform(x0 + 0.01, x0 + 0.04), rng.uniform(-0.06, 0.06)])
         return xy, float(rng.uniform(-0.15, 0.15))
 
-    def _gripper_keepout(self, ee_xy: np.ndarray, ee_yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    def _gripper_keepout(self, ee_xy: np.ndarray, ee_yaw: float) -> Keepout:
         """The gripper's footprint (4, 2) and its image-space bounding box [u0, v0, u1, v1]."""
         g = self.env.gripper
         foot = rect_corners(ee_xy[0], ee_xy[1], ee_yaw, g.palm_size_m[0], g.palm_size_m[1])
@@ -211,7 +215,7 @@ class SceneSampler:
         group: list[ObjectSpec],
         placed: list[ObjectSpec],
         gap_m: float,
-        keepout: tuple[np.ndarray, np.ndarray],
+        keepout: Keepout,
     ) -> bool:
         """A new group of objects fits: in the workspace, visible, clear of the gripper and of ``placed``."""
         foot_g, box_px = keepout
@@ -233,7 +237,7 @@ class SceneSampler:
             float(rng.uniform(-math.pi, math.pi)),
         )
 
-    def _place_loose(self, rng, placed, keepout) -> ObjectSpec | None:
+    def _place_loose(self, rng: Rng, placed: list[ObjectSpec], keepout: Keepout) -> ObjectSpec | None:
         dist = self.setting.objects
         margin = 0.5 * min(dist.size_m[:2])
         for _ in range(_PLACE_TRIES):
@@ -242,7 +246,7 @@ class SceneSampler:
                 return obj
         return None
 
-    def _place_cluster(self, rng, placed, keepout) -> list[ObjectSpec] | None:
+    def _place_cluster(self, rng: Rng, placed: list[ObjectSpec], keepout: Keepout) -> list[ObjectSpec] | None:
         """``cluster_size`` parallel objects side by side, touching or nearly touching, staggered
         along their long axes and slightly splayed."""
         s = self.setting
@@ -267,7 +271,7 @@ class SceneSampler:
                 return members
         return None
 
-    def _splay(self, rng, members: list[ObjectSpec]) -> list[ObjectSpec] | None:
+    def _splay(self, rng: Rng, members: list[ObjectSpec]) -> list[ObjectSpec] | None:
         """Rotate members by a few degrees each while they stay apart (gap at least 0.3 mm)."""
         out: list[ObjectSpec] = []
         for m in members:
@@ -283,7 +287,7 @@ class SceneSampler:
                     return None
         return out
 
-    def _goal_ok(self, obj: ObjectSpec, goal_xy: np.ndarray, others: list[ObjectSpec], keepout) -> bool:
+    def _goal_ok(self, obj: ObjectSpec, goal_xy: np.ndarray, others: list[ObjectSpec]) -> bool:
         """The source fits at ``goal_xy`` (any yaw), the goal is reachable and in the image."""
         r = obj.footprint_radius_m
         box = np.array([[goal_xy[0] - r, goal_xy[1] - r], [goal_xy[0] + r, goal_xy[1] + r]])
@@ -316,12 +320,12 @@ class SceneSampler:
             if obj is None:
                 return None
             placed.append(obj)
-        task = self._task(rng, placed, clusters, keepout)
+        task = self._task(rng, placed, clusters)
         if task is None:
             return None
         return SceneSpec(tuple(placed), task, tuple(ee_xy), ee_yaw, seed=int(seed), setting=self.name)
 
-    def _task(self, rng, objs: list[ObjectSpec], clusters: list[list[int]], keepout) -> TaskSpec | None:
+    def _task(self, rng: Rng, objs: list[ObjectSpec], clusters: list[list[int]]) -> TaskSpec | None:
         s = self.setting
         if s.task == "displacement":
             src = int(rng.integers(len(objs)))
@@ -330,7 +334,7 @@ class SceneSampler:
                 d = rng.uniform(*s.goal_distance_m)
                 a = rng.uniform(-math.pi, math.pi)
                 goal = np.array([objs[src].x_m, objs[src].y_m]) + d * np.array([math.cos(a), math.sin(a)])
-                if self._goal_ok(objs[src], goal, others, keepout):
+                if self._goal_ok(objs[src], goal, others):
                     return TaskSpec("displacement", src, goal_xy_m=(float(goal[0]), float(goal[1])))
             return None
         if s.task == "grouping":
@@ -346,11 +350,11 @@ class SceneSampler:
             direction = self._push_direction(rng, objs, cluster, src)
             end = np.array([objs[src].x_m, objs[src].y_m]) + s.singulation_push_m * direction
             outside_cluster = [o for i, o in enumerate(objs) if i not in cluster]
-            if self._goal_ok(objs[src], end, outside_cluster, keepout):
+            if self._goal_ok(objs[src], end, outside_cluster):
                 return TaskSpec("singulation", src, direction_xy=(float(direction[0]), float(direction[1])))
         return None
 
-    def _push_direction(self, rng, objs: list[ObjectSpec], cluster: list[int], src: int) -> np.ndarray:
+    def _push_direction(self, rng: Rng, objs: list[ObjectSpec], cluster: list[int], src: int) -> np.ndarray:
         """Away from the cluster: along the source's long axis (either way), or outwards across the
         stack for an outer member; a random deviation of up to 25 degrees."""
         o = objs[src]

@@ -29,15 +29,13 @@ import numpy as np
 from upp.sim.experts.contact import (
     END_FACES,
     Contact,
-    centre_line_offset,
     closest_equivalent_yaw,
     ee_pose_at,
     face_normal,
     max_offset,
     push_angle,
-    torque_per_offset,
 )
-from upp.sim.experts.geometry import Box, angle_diff_mod_pi, unit
+from upp.sim.experts.geometry import Box, angle_diff_mod_pi, cross2, unit
 from upp.sim.experts.motion import MotionLimits, SmoothTracker
 from upp.sim.experts.planner import NoPathError, Workspace, plan_path
 from upp.sim.experts.pusher import PusherFootprint
@@ -86,6 +84,8 @@ class ExpertConfig:
     stall_ticks: int = 30
     stall_progress_m: float = 0.004
     retreat_m: float = 0.03
+    recovery_push_m: float = 0.04
+    """When no contact suits the intent, push the block this far towards the workspace centre."""
     waypoint_switch_m: float = 0.012
     yaw_range_rad: float = math.radians(115.0)
     """Keep the wrist within this of its start yaw (a human operator does not spin the wrist)."""
@@ -101,14 +101,15 @@ class PushIntent:
     """What a skill wants from the block this tick.
 
     ``direction``: unit (2,) world direction the block's centre should move; ``rotation_rad``: the
-    signed turn still wanted (0 = orientation free); ``speed_m_s``: pushing speed; ``progress_m``: a
+    signed turn still wanted, or None when the orientation is free (the block is then steered so
+    that it travels along ``direction``); ``speed_m_s``: pushing speed; ``progress_m``: a
     scalar error that should fall while pushing (stall detection).
     """
 
     direction: np.ndarray
     speed_m_s: float
     progress_m: float
-    rotation_rad: float = 0.0
+    rotation_rad: float | None = None
 
 
 @dataclass
@@ -185,6 +186,7 @@ class PushingExpert(ABC):
         self.plan: _Plan | None = None
         self.retreat_target: np.ndarray | None = None
         self.avoid_faces: set[int] = set()
+        self.recovery_from: np.ndarray | None = None
         self.stats = ExpertStats()
         self._best_progress = math.inf
         self._ticks_since_progress = 0
@@ -199,7 +201,7 @@ class PushingExpert(ABC):
         """The next action (7,) [x, y, z, qw, qx, qy, qz] for ``state`` (observed before acting)."""
         if self.tracker is None:
             raise RuntimeError("call reset() before act()")
-        intent = self.intent(state)
+        intent = self._recovery_intent(state) or self.intent(state)
         target_xy, target_yaw, speed = self._target(state, intent)
         xy, yaw = self.tracker.step(target_xy, target_yaw, speed)
         xy = self.workspace.clip(xy)
@@ -220,6 +222,21 @@ class PushingExpert(ABC):
         # Nothing feasible this tick: hold still and try again next tick.
         assert self.tracker is not None
         return self.tracker.xy, self.tracker.yaw, self.cfg.max_speed_m_s
+
+    def _recovery_intent(self, state: PlanarState) -> PushIntent | None:
+        """While recovering: push the block towards the workspace centre, ``recovery_push_m`` far."""
+        if self.recovery_from is None:
+            return None
+        p = state.object_poses[self.source, :2]
+        moved = float(np.linalg.norm(p - self.recovery_from))
+        if moved > self.cfg.recovery_push_m:
+            self.recovery_from = None
+            if self.phase == "push":
+                self._start_retreat(state, "recovered")
+            return None
+        centre = self.workspace.center
+        direction = unit(centre - p) if np.linalg.norm(centre - p) > 1e-3 else np.array([1.0, 0.0])
+        return PushIntent(direction, self.cfg.engage_speed_m_s, progress_m=self.cfg.recovery_push_m - moved)
 
     def _start_retreat(self, state: PlanarState, reason: str) -> None:
         self.stats.count(reason)
@@ -256,6 +273,12 @@ class PushingExpert(ABC):
                 self.plan = None
         if self.plan is None:
             self.plan = self._plan_contact(state, intent)
+            if self.plan is None and self.recovery_from is None:
+                # No face suits the push (the block is against the workspace edge or boxed in):
+                # first push it a little towards the middle of the workspace.
+                self.stats.count("recovery")
+                self.recovery_from = box.center
+                self.plan = self._plan_contact(state, self._recovery_intent(state))
             if self.plan is None:
                 self.stats.plan_failures += 1
                 return None
@@ -270,17 +293,21 @@ class PushingExpert(ABC):
         return wps[0], self.plan.yaw_rad, self.cfg.max_speed_m_s
 
     def _offset_for(self, box: Box, face: int, intent: PushIntent) -> float:
-        """Contact offset that drives the centre along the intent, plus a lever arm for rotation."""
-        s = centre_line_offset(box, face, intent.direction)
-        if intent.rotation_rad != 0.0:
-            lever = np.clip(
-                self.cfg.rotation_gain_m_per_rad * intent.rotation_rad,
-                -self.cfg.max_rotation_offset_m,
-                self.cfg.max_rotation_offset_m,
-            )
-            s += float(lever) * math.copysign(1.0, torque_per_offset(box, face, intent.direction))
-        lim = max_offset(box, face, self.footprint)
-        return float(np.clip(s, -lim, lim))
+        """Contact offset along the face: a lever arm that turns the block the way the intent wants.
+
+        The pads push along the face's inward normal; a contact ``s`` from the face's midpoint
+        gives a torque of sign ``s`` (counter-clockwise for s > 0). With a free orientation the
+        block is steered so that its face turns square to the intended direction (then the block
+        travels along it); otherwise it is turned by the intent's ``rotation_rad``.
+        """
+        if intent.rotation_rad is None:
+            push = -face_normal(box, face)
+            turn = math.atan2(cross2(push, intent.direction), float(push @ intent.direction))
+        else:
+            turn = intent.rotation_rad
+        lever = self.cfg.rotation_gain_m_per_rad * turn
+        lim = min(max_offset(box, face, self.footprint), self.cfg.max_rotation_offset_m)
+        return float(np.clip(lever, -lim, lim))
 
     def _yaw_for(self, contact_yaw: float) -> float:
         yaw = closest_equivalent_yaw(contact_yaw, self.tracker.yaw if self.tracker else self.nominal_yaw)
@@ -344,32 +371,41 @@ class PushingExpert(ABC):
             k = int(self.rng.choice(len(cands), p=w / w.sum()))
             _, contact = cands.pop(k)
             pre_xy, contact_yaw = ee_pose_at(box, contact, self.footprint, self.cfg.standoff_m)
-            goal_clear = float(min(b.signed_distance(pre_xy) for b in all_boxes))
-            clearance = min(self.footprint.radius_m + self.cfg.transit_margin_m, goal_clear - 1e-3)
-            if clearance < self.cfg.min_transit_clearance_m:
-                continue
-            try:
-                path = plan_path(
-                    self.tracker.xy,
-                    pre_xy,
-                    all_boxes,
-                    clearance,
-                    self.workspace,
-                    self.rng,
-                    self.cfg.path_jitter,
-                )
-            except NoPathError:
+            path = self._transit_path(pre_xy, all_boxes)
+            if path is None:
                 continue
             self.avoid_faces = set()
             angle = push_angle(box, contact.face, intent.direction)
-            return _Plan(contact, list(path), self._yaw_for(contact_yaw), np.array([box.x, box.y, box.theta]), angle)
+            return _Plan(
+                contact, list(path), self._yaw_for(contact_yaw), np.array([box.x, box.y, box.theta]), angle
+            )
+        return None
+
+    def _transit_path(self, goal_xy: np.ndarray, boxes: list[Box]) -> np.ndarray | None:
+        """A path to ``goal_xy`` around every block: with a comfortable margin if possible, else
+        just clear of the footprint's circle (safe at any yaw), else closer where the goal is cramped."""
+        assert self.tracker is not None
+        goal_clear = float(min(b.signed_distance(goal_xy) for b in boxes)) - 1e-3
+        r = self.footprint.radius_m
+        options = {min(r + self.cfg.transit_margin_m, goal_clear), min(r + 1e-3, goal_clear)}
+        for clearance in sorted(options, reverse=True):
+            if clearance < self.cfg.min_transit_clearance_m:
+                continue
+            try:
+                return plan_path(
+                    self.tracker.xy, goal_xy, boxes, clearance, self.workspace, self.rng, self.cfg.path_jitter
+                )
+            except NoPathError:
+                continue
         return None
 
     def _push(self, state: PlanarState, intent: PushIntent) -> tuple[np.ndarray, float, float] | None:
         assert self.tracker is not None and self.plan is not None
         box = state.box(self.source)
         face = self.plan.contact.face
-        if push_angle(box, face, intent.direction) > max(self.cfg.replan_angle_rad, self.plan.angle_rad + 0.17):
+        if push_angle(box, face, intent.direction) > max(
+            self.cfg.replan_angle_rad, self.plan.angle_rad + 0.17
+        ):
             self._start_retreat(state, "face_turned")
             return None
         contact = Contact(face, self._offset_for(box, face, intent))

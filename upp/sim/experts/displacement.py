@@ -18,6 +18,8 @@ ROUTE_SWITCH_M = 0.03
 """Aim at the next route point once the block's centre is this close to the current one."""
 ROUTE_STRAY_M = 0.05
 """Re-plan the route when the block is this far from the leg it should be on."""
+ROUTE_EDGE_MARGIN_M = 0.04
+"""Route corners stay this far inside the EE workspace (room for the pusher behind the block)."""
 
 
 def block_route(
@@ -28,9 +30,11 @@ def block_route(
     others = state.boxes(exclude=(source,))
     start = state.object_poses[source, :2]
     half_length, half_width = state.half_extents[source]
+    # The pusher must get behind the block, so the block's route keeps off the workspace edge.
+    region = workspace.shrunk(ROUTE_EDGE_MARGIN_M)
     for clearance in (half_length + 0.01, half_width + 0.015):
         try:
-            return list(plan_path(start, goal_xy_m, others, clearance, workspace, rng, jitter=0.1))
+            return list(plan_path(start, goal_xy_m, others, clearance, region, rng, jitter=0.1))
         except NoPathError:
             continue
     return [np.asarray(goal_xy_m, dtype=np.float64)]

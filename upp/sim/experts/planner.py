@@ -36,6 +36,14 @@ class Workspace:
             and self.y_min + margin_m <= p[1] <= self.y_max - margin_m
         )
 
+    @property
+    def center(self) -> np.ndarray:
+        return np.array([0.5 * (self.x_min + self.x_max), 0.5 * (self.y_min + self.y_max)])
+
+    def shrunk(self, margin_m: float) -> Workspace:
+        """The workspace with every side moved inwards by ``margin_m``."""
+        return Workspace(self.x_min + margin_m, self.x_max - margin_m, self.y_min + margin_m, self.y_max - margin_m)
+
     def clip(self, p: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
         return np.array(
             [
@@ -106,7 +114,8 @@ def plan_path(
     nodes = [start, goal]
     for b in obstacles:
         for c in b.inflated(clearance_m + 0.003).corners():
-            if workspace.contains(c) and min_clearance(c, obstacles) >= clearance_m:
+            c = workspace.clip(c)  # a corner beyond the workspace edge: squeeze along the edge
+            if min_clearance(c, obstacles) >= clearance_m:
                 nodes.append(c)
     pts = np.array(nodes)
     n = len(pts)

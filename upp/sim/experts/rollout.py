@@ -39,7 +39,9 @@ def planar_state(env, ee_pose: np.ndarray, object_poses: np.ndarray) -> PlanarSt
 
 def expert_rng(scene_seed: int, task: str) -> np.random.Generator:
     """The expert's own generator for a scene: reproducible, independent of the scene sampler's."""
-    return np.random.default_rng(np.random.SeedSequence([int(scene_seed), zlib.crc32(f"expert/{task}".encode())]))
+    return np.random.default_rng(
+        np.random.SeedSequence([int(scene_seed), zlib.crc32(f"expert/{task}".encode())])
+    )
 
 
 @dataclass
@@ -81,7 +83,9 @@ def run_expert_episode(
     involved = {task.source_index} | ({task.target_index} if task.target_index is not None else set())
     start_poses = info["object_poses"].copy()
     others = [i for i in range(len(start_poses)) if i not in involved]
-    buf: dict[str, list[np.ndarray]] = {k: [] for k in (keys.IMAGE_TABLE, keys.IMAGE_WRIST, keys.STATE, keys.ACTION, keys.ENV_STATE)}
+    buf: dict[str, list[np.ndarray]] = {
+        k: [] for k in (keys.IMAGE_TABLE, keys.IMAGE_WRIST, keys.STATE, keys.ACTION, keys.ENV_STATE)
+    }
     others_moved, path_len, max_speed = 0.0, 0.0, 0.0
     prev_xy = ee[:2].copy()
     while True:

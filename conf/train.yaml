@@ -5,6 +5,8 @@ defaults:
   - _self_
   - paths: default
   - data: synthetic
+  - env: default
+  - eval/suite@rollout_suite: smoke
   - model: default
   - optim: adamw
   - trainer: default

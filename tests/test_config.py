@@ -13,6 +13,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from tests.conftest import CONF_DIR
 from tests.hydra_utils import compose_config
+from upp.train import run_config
 
 # group -> the root config that selects it. A new group on disk without an entry here fails the test.
 GROUP_ROOTS = {
@@ -30,10 +31,12 @@ GROUP_ROOTS = {
     "optim": "train",
     "paths": "train",
     "trainer": "train",
-    "env": "collect",
+    "env": "train",
     "collect": "collect",
     "eval/suite": "eval",
 }
+# Groups placed at another package than their path in their root's defaults list.
+PACKAGES = {"eval/suite": "suite"}
 # Groups that are not real defaults-list groups of a root (hydra's own run-dir settings).
 NOT_GROUPS = {"hydra"}
 NEEDS_GPU = {("trainer", "gpu"), ("trainer", "ddp")}
@@ -62,7 +65,7 @@ def test_every_group_on_disk_is_tested():
 
 
 def _node(cfg: DictConfig, group: str) -> object:
-    path = group.replace("/", ".")
+    path = PACKAGES.get(group, group.replace("/", "."))
     if group.startswith("model/"):
         return cfg.model  # sub-groups of the model are only meaningful in the whole policy
     return OmegaConf.select(cfg, path)
@@ -77,8 +80,8 @@ def test_option_composes_and_instantiates(group: str, option: str, tmp_path: Pat
         cfg = compose_config(root, [f"hydra/launcher={option}"], output_dir=tmp_path)
         get_class(cfg.hydra.launcher._target_)
         return
-    cfg = compose_config(root, [f"{group}={option}"], output_dir=tmp_path)
-    OmegaConf.resolve(cfg)  # every interpolation resolves
+    composed = compose_config(root, [f"{group}={option}"], output_dir=tmp_path)
+    cfg = OmegaConf.create(run_config(composed))  # every interpolation resolves
     if group in ("experiment", "debug"):
         return  # presets only override other groups, which are tested on their own and end-to-end
     node = _node(cfg, group)

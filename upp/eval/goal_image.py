@@ -22,11 +22,11 @@ def expert_goal_image(env: Any, info: dict[str, Any]) -> np.ndarray:
 
     twin = PushEnv(env.config)
     try:
-        _, twin_info = twin.reset(options={"scene": env.scene, "prompt": info["prompt"]})
+        twin.reset(options={"scene": env.scene, "prompt": info["prompt"]})
         expert = make_expert(twin, seed=int(env.scene.seed or 0))
         done = False
         while not done:
-            _, _, terminated, truncated, twin_info = twin.step_state(expert.act(twin))
+            _, _, terminated, truncated, _ = twin.step_state(expert.act(twin))
             done = terminated or truncated
         return twin.observe()[keys.IMAGE_TABLE].copy()
     finally:

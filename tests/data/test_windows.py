@@ -14,7 +14,7 @@ from upp import keys
 from upp.data.cache import FrameCache
 from upp.data.datamodule import PushDataModule
 from upp.data.reader import LeRobotReader
-from upp.data.windows import episode_table, split_episodes
+from upp.data.windows import collate_batch, episode_table, split_episodes
 from upp.data.writer import LeRobotWriter
 from upp.prompt import TASKS, Prompt
 
@@ -175,3 +175,19 @@ def test_trains_on_a_dataset_written_by_lerobot(tmp_path):
         LeRobotReader(LEROBOT_FIXTURE), np.array([[10, 20, 30, 40]] * 22, np.float32), (24, 32)
     )
     np.testing.assert_allclose(table.goals[0][4:], [10 / 64, 20 / 48, 30 / 64, 40 / 48], rtol=1e-6)
+
+
+def test_worker_batches_equal_in_process_batches(dataset, tmp_path):
+    """Batches built in a DataLoader worker (shared-memory outputs) hold the same values."""
+    dm = datamodule(dataset, tmp_path, batch_size=5)
+    ds = dm.train_set
+    loader = torch.utils.data.DataLoader(
+        ds, batch_size=5, num_workers=1, collate_fn=collate_batch, multiprocessing_context="fork"
+    )
+    for k, batch in enumerate(loader):
+        expected = ds.__getitems__(list(range(5 * k, min(5 * k + 5, len(ds)))))
+        assert set(batch) == set(expected)
+        for key in batch:
+            torch.testing.assert_close(batch[key], expected[key], rtol=0, atol=0)
+        if k == 2:
+            break

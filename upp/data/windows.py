@@ -184,23 +184,38 @@ class WindowDataset(Dataset):
         act_pad = act_t >= length[:, None]
         act_rows = start[:, None] + np.minimum(act_t, length[:, None] - 1)
         last_rows = start + length - 1  # (B,) the goal image
-        b = len(idx)
+        b, t_obs = len(idx), self.n_obs_steps
+        # In a DataLoader worker, outputs are allocated in shared memory so that handing the batch
+        # to the main process does not copy it again (the gather below is the only copy).
+        shared = torch.utils.data.get_worker_info() is not None
         out: dict[str, torch.Tensor] = {}
         for cam in keys.CAMERAS:
-            imgs = self.frames[cam][np.ravel(obs_rows)]  # (B * T_obs, 3, H, W)
-            out[cam] = torch.from_numpy(
-                np.ascontiguousarray(imgs).reshape(b, self.n_obs_steps, *imgs.shape[1:])
-            )
+            cache = self.frames[cam]
+            out[cam] = _gather(cache.array, np.ravel(obs_rows), (b, t_obs, *cache.shape[1:]), shared)
+        out[keys.GOAL_IMAGE] = _gather(
+            self.frames[keys.IMAGE_TABLE].array,
+            last_rows,
+            (b, *self.frames[keys.IMAGE_TABLE].shape[1:]),
+            shared,
+        )  # (B, 3, H, W)
         out[keys.STATE] = torch.from_numpy(self.arrays[keys.STATE][obs_rows])  # (B, T_obs, 7)
         out[keys.ENV_STATE] = torch.from_numpy(self.arrays[keys.ENV_STATE][obs_rows])  # (B, T_obs, E)
         out[keys.GOAL] = torch.from_numpy(self.table.goals[ep])  # (B, 8)
-        out[keys.GOAL_IMAGE] = torch.from_numpy(
-            np.ascontiguousarray(self.frames[keys.IMAGE_TABLE][last_rows])
-        )
         out[keys.ACTION] = torch.from_numpy(self.arrays[keys.ACTION][act_rows])  # (B, T_pred, 7)
         out[keys.ACTION_IS_PAD] = torch.from_numpy(act_pad)  # (B, T_pred)
         out[keys.TASK_INDEX] = torch.from_numpy(self.table.task_indices[ep])  # (B,)
         return out
+
+
+def _gather(frames: np.ndarray, rows: np.ndarray, shape: tuple[int, ...], shared: bool) -> torch.Tensor:
+    """``frames[rows]`` (uint8) reshaped to ``shape``, written straight into a new tensor."""
+    if shared:
+        storage = torch.UntypedStorage._new_shared(int(np.prod(shape)))
+        out = torch.empty(0, dtype=torch.uint8).set_(storage).view(shape)
+    else:
+        out = torch.empty(shape, dtype=torch.uint8)
+    np.take(frames, rows, axis=0, out=out.numpy().reshape(len(rows), *frames.shape[1:]))
+    return out
 
 
 def collate_batch(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:

@@ -1,0 +1,205 @@
+"""Benchmark the data path; prints one JSON object.
+
+- ``write``: LeRobotWriter throughput (frames/s through ``add_episode``: two cameras encoded, stats,
+  atomic commit), and bytes per frame on disk;
+- ``codec``: libsvtav1 vs h264 on the same frames (encode and decode frames/s, PSNR, bytes/frame);
+- ``cache``: decoding the dataset once into the frame cache (frames/s per camera);
+- ``reader``: samples/s of the cached window reader at 240x320 (T_obs=2, T_pred=16, batch 32), with
+  ``--workers`` DataLoader workers (default 1; target >= 2000 samples/s).
+
+Frames come from the MuJoCo PushEnv (a sweeping end-effector in sampled scenes) so that video sizes
+are realistic; ``--source synthetic`` uses drifting stripes instead.
+
+    python scripts/bench_data.py [--episodes 12] [--length 80] [--workers 1] [--source sim]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from upp import keys
+from upp.data.cache import FrameCache
+from upp.data.datamodule import PushDataModule
+from upp.data.episode import Episode, push_features
+from upp.data.reader import LeRobotReader
+from upp.data.video import VideoOptions, decode_video, encode_video
+from upp.data.writer import LeRobotWriter
+from upp.prompt import TASKS, Prompt
+
+H, W = 240, 320
+
+
+def sim_episode(seed: int, length: int) -> Episode:
+    """A real rendered episode: the EE sweeps a line across the table from its start pose."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from upp.sim.env import PushEnv
+
+    env = PushEnv()
+    obs, info = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    heading = rng.uniform(-np.pi, np.pi)
+    step = 0.01 * np.array([np.cos(heading), np.sin(heading)])
+    table, wrist, state, action, env_state = [], [], [], [], []
+    for _ in range(length):
+        a = obs[keys.STATE].copy()
+        a[:2] += step
+        table.append(obs[keys.IMAGE_TABLE])
+        wrist.append(obs[keys.IMAGE_WRIST])
+        state.append(obs[keys.STATE])
+        action.append(a)
+        poses = np.asarray(info["object_poses"], dtype=np.float32).reshape(-1, 3)[: keys.MAX_OBJECTS]
+        es = np.zeros((keys.MAX_OBJECTS, 4), np.float32)
+        es[: len(poses), :3], es[: len(poses), 3] = poses, 1.0
+        env_state.append(es.reshape(-1))
+        obs, _, _, _, info = env.step(a)
+    env.close()
+    return Episode.push(
+        info["prompt"],
+        table=np.stack(table),
+        wrist=np.stack(wrist),
+        state=np.stack(state),
+        action=np.stack(action),
+        env_state=np.stack(env_state),
+        scene_seed=seed,
+    )
+
+
+def synthetic_episode(seed: int, length: int) -> Episode:
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    frames = np.stack(
+        [
+            np.repeat((128 + 80 * np.sin((xx + 3 * i + 7 * seed) / 9 + yy / 13))[..., None], 3, axis=-1)
+            for i in range(length)
+        ]
+    ).astype(np.uint8)
+    state = np.zeros((length, 7), np.float32)
+    state[:, 3] = 1.0
+    state[:, 0] = np.linspace(0.2, 0.4, length)
+    prompt = Prompt(TASKS[seed % 3], (100.0, 80.0), (200.0, 150.0), (W, H))
+    return Episode.push(
+        prompt,
+        table=frames,
+        wrist=frames[:, ::-1].copy(),
+        state=state,
+        action=state,
+        env_state=np.zeros((length, keys.ENV_STATE_DIM), np.float32),
+        scene_seed=seed,
+    )
+
+
+def psnr_db(a: np.ndarray, b: np.ndarray) -> float:
+    mse = float(((a.astype(np.float64) - b) ** 2).mean())
+    return 10 * np.log10(255.0**2 / max(mse, 1e-12))
+
+
+def bench_codecs(frames: np.ndarray, tmp: Path) -> dict:
+    out = {}
+    for codec in ("libsvtav1", "h264"):
+        path = tmp / f"{codec}.mp4"
+        t0 = time.perf_counter()
+        encode_video(frames, path, keys.FPS, VideoOptions(codec=codec))
+        t_enc = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        decoded = np.stack(list(decode_video(path, 0.0, len(frames), keys.FPS)))
+        t_dec = time.perf_counter() - t0
+        out[codec] = {
+            "encode_fps": round(len(frames) / t_enc, 1),
+            "decode_fps": round(len(frames) / t_dec, 1),
+            "psnr_db": round(psnr_db(decoded, frames), 2),
+            "bytes_per_frame": round(path.stat().st_size / len(frames)),
+        }
+    return out
+
+
+def bench_reader(root: Path, cache_root: Path, workers: int, batches: int) -> dict:
+    dm = PushDataModule(
+        root,
+        val_fraction=0.0,
+        batch_size=32,
+        num_workers=workers,
+        n_obs_steps=2,
+        horizon=16,
+        image_height=H,
+        image_width=W,
+        cache_root=cache_root,
+    )
+    dm.setup("fit")
+    loader = dm.train_dataloader()
+    n, it = 0, iter(loader)
+    for _ in range(5):  # warm up (worker start, page cache)
+        next(it)
+    t0 = time.perf_counter()
+    for _ in range(batches):
+        try:
+            batch = next(it)
+        except StopIteration:
+            it = iter(loader)
+            batch = next(it)
+        n += batch[keys.ACTION].shape[0]
+    dt = time.perf_counter() - t0
+    return {"workers": workers, "batch_size": 32, "samples_per_s": round(n / dt, 1), "batches": batches}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--episodes", type=int, default=12)
+    parser.add_argument("--length", type=int, default=80)
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--batches", type=int, default=200)
+    parser.add_argument("--source", choices=("sim", "synthetic"), default="sim")
+    parser.add_argument("--keep", type=Path, default=None, help="write the dataset here and keep it")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench_data_"))
+    try:
+        make = sim_episode if args.source == "sim" else synthetic_episode
+        t0 = time.perf_counter()
+        episodes = [make(s, args.length) for s in range(args.episodes)]
+        t_make = time.perf_counter() - t0
+        root = args.keep or tmp / "ds"
+        t0 = time.perf_counter()
+        with LeRobotWriter(root, push_features((H, W), (H, W))) as writer:
+            for ep in episodes:
+                writer.add_episode(ep)
+        t_write = time.perf_counter() - t0
+        frames = sum(ep.length for ep in episodes)
+        disk = sum(p.stat().st_size for p in root.rglob("*") if p.is_file())
+
+        reader = LeRobotReader(root)
+        t0 = time.perf_counter()
+        FrameCache.build_or_load(reader, keys.IMAGE_TABLE, H, W, tmp / "cache-probe")
+        t_cache = time.perf_counter() - t0
+
+        result = {
+            "source": args.source,
+            "dataset": {"episodes": args.episodes, "frames": frames, "resolution": f"{W}x{H}"},
+            "episode_generation_s": round(t_make, 2),
+            "write": {
+                "frames_per_s": round(frames / t_write, 1),
+                "episodes_per_s": round(args.episodes / t_write, 2),
+                "bytes_per_frame_on_disk": round(disk / frames),
+                "codec": "libsvtav1",
+            },
+            "codec": bench_codecs(episodes[0].data[keys.IMAGE_TABLE], tmp),
+            "cache": {"decode_frames_per_s_per_camera": round(frames / t_cache, 1)},
+            "reader": bench_reader(root, tmp / "cache", args.workers, args.batches),
+            "torch_threads": torch.get_num_threads(),
+            "cpu_count": os.cpu_count(),
+        }
+        print(json.dumps(result, indent=2))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()

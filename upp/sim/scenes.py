@@ -44,12 +44,19 @@ Rng = np.random.Generator
 
 @dataclass(frozen=True)
 class ObjectDistribution:
-    """Per-object randomization: fixed size with optional uniform jitter, uniform mass and friction."""
+    """Per-object randomization: fixed size with optional uniform jitter, uniform mass and friction.
+
+    Mass 60-130 g spans printed blocks from sparse infill to solid PLA (134 g). Friction 0.3-0.55
+    (PLA on wood or laminate): pushed at fingertip height a 30 mm block nears its tipping limit at
+    about 0.8 and visibly hops from 0.7 at 10-20 cm/s, which real blocks do not do. The lower bound
+    equals the gripper's coefficient, so the object's own value governs its contacts (MuJoCo takes
+    the larger of the two).
+    """
 
     size_m: tuple[float, float, float] = BLOCK_SIZE_M
     size_jitter_m: float = 0.0
     mass_kg: tuple[float, float] = (0.06, 0.13)
-    friction: tuple[float, float] = (0.3, 0.7)
+    friction: tuple[float, float] = (0.3, 0.55)
     rgba: tuple[float, float, float, float] = BLOCK_RGBA
 
     def __post_init__(self) -> None:

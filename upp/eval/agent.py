@@ -20,7 +20,7 @@ from upp import keys
 ChunkFn = Callable[[dict[str, torch.Tensor]], torch.Tensor]
 """batch (keys of ``upp.keys``; images uint8 (B, T_obs, 3, H, W)) -> actions (B, T_pred, 7)."""
 
-OBS_KEYS = (keys.IMAGE_TABLE, keys.IMAGE_WRIST, keys.STATE)
+DEFAULT_OBS_KEYS = (keys.IMAGE_TABLE, keys.IMAGE_WRIST, keys.STATE)
 
 
 def _to_tensor(key: str, value: np.ndarray) -> torch.Tensor:
@@ -47,6 +47,7 @@ class PolicyAgent:
         n_obs_steps: int,
         n_action_steps: int,
         device: torch.device | str = "cpu",
+        observation_keys: Sequence[str] = DEFAULT_OBS_KEYS,
     ) -> None:
         if n_envs <= 0 or n_obs_steps <= 0 or n_action_steps <= 0:
             raise ValueError(
@@ -55,6 +56,7 @@ class PolicyAgent:
         self.predict_chunk = predict_chunk
         self.n_envs, self.n_obs_steps, self.n_action_steps = n_envs, n_obs_steps, n_action_steps
         self.device = torch.device(device)
+        self.observation_keys = tuple(observation_keys)
         self._history: list[deque[dict[str, torch.Tensor]]] = [
             deque(maxlen=n_obs_steps) for _ in range(n_envs)
         ]
@@ -68,7 +70,7 @@ class PolicyAgent:
         self._goal[slot] = {k: _to_tensor(k, v) for k, v in goal.items()}
 
     def _observe(self, slot: int, obs: dict[str, np.ndarray]) -> None:
-        frame = {k: _to_tensor(k, obs[k]) for k in OBS_KEYS}
+        frame = {k: _to_tensor(k, obs[k]) for k in self.observation_keys}
         history = self._history[slot]
         if not history:
             history.extend([frame] * self.n_obs_steps)
@@ -78,7 +80,7 @@ class PolicyAgent:
     def _batch(self, slots: Sequence[int]) -> dict[str, torch.Tensor]:
         batch = {
             k: torch.stack([torch.stack([f[k] for f in self._history[s]]) for s in slots]).to(self.device)
-            for k in OBS_KEYS
+            for k in self.observation_keys
         }  # images (B, T_obs, 3, H, W) uint8, state (B, T_obs, 7)
         for k in self._goal[slots[0]]:
             batch[k] = torch.stack([self._goal[s][k] for s in slots]).to(self.device)
@@ -94,7 +96,7 @@ class PolicyAgent:
         active = np.ones(self.n_envs, dtype=bool) if active is None else np.asarray(active, dtype=bool)
         slots = [int(s) for s in np.flatnonzero(active)]
         for s in slots:
-            self._observe(s, {k: obs[k][s] for k in OBS_KEYS})
+            self._observe(s, {k: obs[k][s] for k in self.observation_keys})
         need = [s for s in slots if not self._queue[s]]
         if need:
             chunk = self.predict_chunk(self._batch(need)).float().cpu().numpy()  # (B, T_pred, 7)

@@ -48,7 +48,9 @@ class RolloutCallback(L.Callback):
         if every_n_epochs < 0:
             raise ValueError(f"every_n_epochs must be >= 0, got {every_n_epochs}")
         self.env = env
-        self.suite = OmegaConf.to_container(suite, resolve=True) if isinstance(suite, DictConfig) else dict(suite)
+        self.suite = (
+            OmegaConf.to_container(suite, resolve=True) if isinstance(suite, DictConfig) else dict(suite)
+        )
         self.every_n_epochs, self.at_end = every_n_epochs, at_end
         self.n_envs, self.prompt_kind, self.videos_per_setting = n_envs, prompt_kind, videos_per_setting
         self.image_hw = tuple(image_hw) if image_hw is not None else None
@@ -77,14 +79,7 @@ class RolloutCallback(L.Callback):
             hw = self.image_hw or policy.image_shape
             if hw is None:
                 raise ValueError("RolloutCallback needs image_hw: the policy does not record its image_shape")
-            loaded = LoadedPolicy(
-                chunk_fn=policy.predict_chunk,
-                conditioning=policy.conditioning,
-                n_obs_steps=policy.n_obs_steps,
-                n_action_steps=policy.n_action_steps,
-                image_hw=tuple(hw),
-                describe={},
-            )
+            loaded = LoadedPolicy.from_policy(policy, tuple(hw), describe={})
             env_config = dataclasses.replace(self.env, image_height_px=int(hw[0]), image_width_px=int(hw[1]))
             episodes = suite_episodes(self.suite, self.prompt_kind, self.videos_per_setting)
             video_dir = Path(trainer.default_root_dir) / "rollouts" / f"step_{trainer.global_step:07d}"
@@ -107,7 +102,11 @@ class RolloutCallback(L.Callback):
         trainer.callback_metrics.update({k: torch.tensor(v) for k, v in metrics.items()})
         self._log_videos(trainer, records)
         self._last_step = trainer.global_step
-        log.info("rollout at step %d: %s", trainer.global_step, {k: round(v, 3) for k, v in metrics.items() if k.endswith("success_rate")})
+        log.info(
+            "rollout at step %d: %s",
+            trainer.global_step,
+            {k: round(v, 3) for k, v in metrics.items() if k.endswith("success_rate")},
+        )
         return metrics
 
     @staticmethod

@@ -72,6 +72,7 @@ class EvalEnv(gym.Wrapper):
         spaces[keys.GOAL] = gym.spaces.Box(-1.0, 1.0, (GOAL_DIM,), np.float32)
         table = env.observation_space[keys.IMAGE_TABLE]
         spaces[keys.GOAL_IMAGE] = gym.spaces.Box(0, 255, table.shape, np.uint8)
+        spaces[keys.ENV_STATE] = gym.spaces.Box(-np.inf, np.inf, (keys.ENV_STATE_DIM,), np.float32)
         self.observation_space = gym.spaces.Dict(spaces)
         self.next_episode: EpisodeSpec | None = None
         self.last_record: dict[str, Any] | None = None
@@ -109,7 +110,13 @@ class EvalEnv(gym.Wrapper):
             self._video = EpisodeVideoWriter(self.video_dir / name, fps=self.env.unwrapped.config.control_hz)
             self._finger_px = []
             self._add_frame(obs)
-        return {**obs, **self._goal}, info
+        return self._augment(obs, info), info
+
+    def _augment(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> dict[str, np.ndarray]:
+        """The env's observation plus the goal and the true object poses (for low-dim policies)."""
+        from upp.sim.experts.rollout import env_state_vector
+
+        return {**obs, **self._goal, keys.ENV_STATE: env_state_vector(info["object_poses"])}
 
     def _add_frame(self, obs: dict[str, np.ndarray]) -> None:
         from upp.viz import compose_frame
@@ -134,14 +141,14 @@ class EvalEnv(gym.Wrapper):
     def step(self, action: np.ndarray):
         obs, reward, terminated, truncated, info = self.env.step(action)
         if self._done:  # an idle slot being held in place; nothing to record
-            return {**obs, **self._goal}, reward, terminated, truncated, info
+            return self._augment(obs, info), reward, terminated, truncated, info
         self._ticks += 1
         if self._video is not None:
             self._add_frame(obs)
         if terminated or truncated:
             self._done = True
             self.last_record = self._record(info, truncated)
-        return {**obs, **self._goal}, reward, terminated, truncated, info
+        return self._augment(obs, info), reward, terminated, truncated, info
 
     def _record(self, info: dict[str, Any], truncated: bool) -> dict[str, Any]:
         assert self._episode is not None

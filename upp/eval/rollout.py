@@ -34,17 +34,17 @@ def make_vector_env(make_env: Callable[[], gym.Env], n_envs: int) -> gym.vector.
     return AsyncVectorEnv(fns, autoreset_mode=AutoresetMode.DISABLED, shared_memory=False, context="spawn")
 
 
-def _goal_rows(obs: dict[str, np.ndarray], slot: int) -> dict[str, np.ndarray]:
-    return {keys.GOAL: obs[keys.GOAL][slot], keys.GOAL_IMAGE: obs[keys.GOAL_IMAGE][slot]}
-
-
 def run_episodes(
     envs: gym.vector.VectorEnv,
     agent: PolicyAgent,
     episodes: Sequence[EpisodeSpec],
+    goal_keys: Sequence[str] = (keys.GOAL,),
     progress: bool = True,
 ) -> list[dict[str, Any]]:
-    """Run every episode once; returns their records in the order of ``episodes``."""
+    """Run every episode once; returns their records in the order of ``episodes``.
+
+    ``goal_keys``: which goal entries of the observation the policy reads (``Policy.goal_keys``).
+    """
     n = envs.num_envs
     if agent.n_envs != n:
         raise ValueError(f"agent has {agent.n_envs} slots but the vector env has {n}")
@@ -74,7 +74,7 @@ def run_episodes(
         mask[[s for s, _ in assigned]] = True
         obs, _ = envs.reset(options={"reset_mask": mask})
         for s, _ in assigned:
-            agent.reset(s, _goal_rows(obs, s))
+            agent.reset(s, {k: obs[k][s] for k in goal_keys})
         return obs
 
     obs = start(list(range(n)))

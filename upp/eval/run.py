@@ -37,6 +37,24 @@ class LoadedPolicy:
     n_action_steps: int
     image_hw: tuple[int, int]
     describe: dict[str, Any]
+    observation_keys: tuple[str, ...]
+    goal_keys: tuple[str, ...]
+
+    @classmethod
+    def from_policy(
+        cls, policy: Any, image_hw: tuple[int, int], describe: dict[str, Any] | None = None
+    ) -> LoadedPolicy:
+        """Wrap an eager ``upp.policy.Policy`` (already in the mode it should run in)."""
+        return cls(
+            chunk_fn=policy.predict_chunk,
+            conditioning=policy.conditioning,
+            n_obs_steps=policy.n_obs_steps,
+            n_action_steps=policy.n_action_steps,
+            image_hw=(int(image_hw[0]), int(image_hw[1])),
+            describe=policy.describe() if describe is None else describe,
+            observation_keys=tuple(policy.observation_keys),
+            goal_keys=tuple(policy.goal_keys),
+        )
 
 
 def load_for_eval(
@@ -59,14 +77,12 @@ def load_for_eval(
         if num_inference_steps is not None:
             policy.num_inference_steps = int(num_inference_steps)
         shape = run_cfg["shape"]
-        return LoadedPolicy(
-            chunk_fn=policy.predict_chunk,
-            conditioning=policy.conditioning,
-            n_obs_steps=policy.n_obs_steps,
-            n_action_steps=policy.n_action_steps,
-            image_hw=(int(shape["image_height"]), int(shape["image_width"])),
-            describe=policy.describe(),
-        )
+        describe = {
+            **policy.describe(),
+            "tasks": run_cfg.get("data", {}).get("tasks", "all"),
+            "seed": run_cfg.get("seed"),
+        }
+        return LoadedPolicy.from_policy(policy, (shape["image_height"], shape["image_width"]), describe)
     if cfg_scale is not None or num_inference_steps is not None:
         raise ValueError(
             "cfg_scale / num_inference_steps are fixed inside an exported file; re-export to change them"
@@ -131,8 +147,15 @@ def rollout_suite(
     n_envs = max(1, min(n_envs, len(episodes)))
     envs = make_vector_env(make_env, n_envs)
     try:
-        agent = PolicyAgent(policy.chunk_fn, n_envs, policy.n_obs_steps, policy.n_action_steps, device)
-        records = run_episodes(envs, agent, episodes, progress=progress)
+        agent = PolicyAgent(
+            policy.chunk_fn,
+            n_envs,
+            policy.n_obs_steps,
+            policy.n_action_steps,
+            device,
+            policy.observation_keys,
+        )
+        records = run_episodes(envs, agent, episodes, policy.goal_keys, progress=progress)
     finally:
         envs.close()
     return summarize(records, key="group"), records

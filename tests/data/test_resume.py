@@ -192,3 +192,10 @@ def test_interrupted_first_episode_leaves_no_dataset(tmp_path):
         assert writer.num_episodes == 0
         writer.add_episode(make_episode(1, 5))
     assert_holds(root, [make_episode(1, 5)])
+
+
+def test_prompt_image_size_must_match_the_dataset(tmp_path):
+    ep = make_episode(0, 4)
+    ep.prompt_image_size = (640, 480)
+    with pytest.raises(ValueError, match=r"clicked on a 640x480 image .* 64x48"):
+        write_dataset(tmp_path / "ds", [ep])

@@ -65,12 +65,14 @@ class Episode:
     """One episode: ``data[key]`` is a (T, *shape) array for every feature of the dataset (cameras
     (T, H, W, 3) uint8 RGB). ``task`` becomes the LeRobot task string (for upp: the skill name).
     ``scene_seed`` identifies the scene (resume skips seeds already recorded); ``metadata`` holds
-    extra per-episode scalars, stored as ``upp/<name>`` columns of meta/episodes."""
+    extra per-episode scalars, stored as ``upp/<name>`` columns of meta/episodes. When
+    ``prompt_image_size`` is given, the writer checks it against the size the dataset records."""
 
     task: str
     data: dict[str, np.ndarray]
     scene_seed: int | None = None
     metadata: dict[str, MetadataValue] = field(default_factory=dict)
+    prompt_image_size: tuple[int, int] | None = None  # (width, height) the prompt pixels refer to
 
     @property
     def length(self) -> int:
@@ -110,6 +112,7 @@ class Episode:
             },
             scene_seed=scene_seed,
             metadata=dict(metadata or {}),
+            prompt_image_size=(int(prompt.image_size[0]), int(prompt.image_size[1])),
         )
 
 
@@ -142,6 +145,15 @@ def validate_episode(episode: Episode, features: Mapping[str, dict]) -> None:
         if x.dtype.kind == "f" and not np.isfinite(x).all():
             bad = int(np.argwhere(~np.isfinite(x.reshape(n, -1)))[0, 0])
             raise ValueError(f"{key}: non-finite value at frame {bad}")
+    if episode.prompt_image_size is not None and keys.PROMPT in features:
+        info = features[keys.PROMPT].get("info", {})
+        recorded = (info.get("image_width_px"), info.get("image_height_px"))
+        if None not in recorded and tuple(episode.prompt_image_size) != recorded:
+            raise ValueError(
+                f"the prompt was clicked on a {episode.prompt_image_size[0]}x{episode.prompt_image_size[1]} "
+                f"image but the dataset records prompts on {recorded[0]}x{recorded[1]} images; "
+                "resize the prompt (Prompt.resized) first"
+            )
     if episode.scene_seed is not None and not isinstance(episode.scene_seed, int | np.integer):
         raise ValueError(f"scene_seed must be an int or None, got {episode.scene_seed!r}")
     for name, value in episode.metadata.items():

@@ -3,7 +3,15 @@
 One writer per dataset (a lock file enforces it). With several collection workers, the workers
 produce :class:`~upp.data.episode.Episode` objects (numpy arrays) and send them to the one process
 that owns the writer, which encodes and commits them; nothing else in the dataset folder needs
-coordination. Each :meth:`LeRobotWriter.add_episode` is one atomic commit (``upp.data.atomic``):
+coordination::
+
+    with LeRobotWriter(root, push_features()) as writer, ProcessPoolExecutor(4) as pool:
+        todo = [s for s in seeds if s not in writer.recorded_seeds(task)]   # resume
+        for episode in pool.map(run_expert, todo):                          # -> Episode | None
+            if episode is not None:
+                writer.add_episode(episode)
+
+Each :meth:`LeRobotWriter.add_episode` is one atomic commit (``upp.data.atomic``):
 
 - the episode's frames are appended to the current ``data/chunk-XXX/file-XXX.parquet`` (a new file
   once ``data_files_size_in_mb`` would be exceeded), its camera frames encoded and appended to each

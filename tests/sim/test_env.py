@@ -9,7 +9,7 @@ import pytest
 
 from upp import keys
 from upp.prompt import Prompt
-from upp.sim import ERROR_KEYS, EnvConfig, ObjectSpec, PushEnv, SceneSpec, TaskSpec, yaw_quat
+from upp.sim import ERROR_KEYS, EnvConfig, ObjectSpec, PushEnv, RenderConfig, SceneSpec, TaskSpec, yaw_quat
 from upp.sim.geometry import quat_to_mat
 
 from .conftest import push_scene
@@ -212,3 +212,15 @@ def test_render_mode_rgb_array_shows_both_cameras():
         np.testing.assert_array_equal(frame[:, :320], obs[keys.IMAGE_TABLE])
     finally:
         env.close()
+
+
+def test_shadows_and_antialiasing_are_options(env: PushEnv):
+    plain = env.reset(seed=3)[0][keys.IMAGE_TABLE].astype(int)
+    for render in (RenderConfig(shadows=True), RenderConfig(antialias=True)):
+        other = PushEnv(EnvConfig(render=render))
+        try:
+            img = other.reset(seed=3)[0][keys.IMAGE_TABLE].astype(int)
+        finally:
+            other.close()
+        changed = (np.abs(img - plain).sum(axis=2) > 30).mean()
+        assert 0.001 < changed < 0.2, (render, changed)  # shadows / smoothed edges, same scene

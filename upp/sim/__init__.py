@@ -134,6 +134,11 @@ Samplers (``upp.sim.scenes``, ``upp.sim.prompts``)::
         singulation_2clusters,mixed}, unseen/{displacement,grouping,singulation,mixed}
         (115 x 34 x 34 mm, Table I settings). SCENE_PRESETS / MIXTURES hold the definitions.
     SceneSampler(setting: SceneSetting, env=None, split="train", name="")   # custom settings
+    SceneSetting(task, n_objects=(lo, hi), n_clusters=0, cluster_size=3,
+                 objects=ObjectDistribution(size_m, size_jitter_m=0, mass_kg=(0.06, 0.13),
+                 friction=(0.3, 0.55), rgba), min_gap_m=0.02, cluster_gap_m=(0.0005, 0.004),
+                 cluster_separation_m=0.06, goal_distance_m=(0.08, 0.22), group_distance_m=(0.10, 0.28),
+                 singulation_push_m=0.12, reach_margin_m=0.03, gripper_clearance_m=0.03)
     Train and eval scenes come from disjoint seed streams: SeedSequence entropy is
     (split, crc32(preset name), seed), so split "eval" never reproduces a "train" scene.
     PromptSampler(PromptSamplerConfig()).sample(task, segmentation, camera, rng) -> Prompt

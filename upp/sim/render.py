@@ -23,8 +23,9 @@ class SceneRenderer:
         self, model: mujoco.MjModel, handles: SceneHandles, width_px: int, height_px: int, cfg: RenderConfig
     ) -> None:
         self._renderer = mujoco.Renderer(model, height=height_px, width=width_px)
+        # Scene flags persist across update_scene calls; multisampling is fixed by the model
+        # (visual/quality/offsamples, see upp.sim.scene).
         self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = bool(cfg.shadows)
-        self._cfg = cfg
         self._handles = handles
         # Geom id -> object index (or BACKGROUND), for segmentation renders.
         self._geom_to_object = np.full(model.ngeom + 1, BACKGROUND, dtype=np.int16)
@@ -33,7 +34,6 @@ class SceneRenderer:
     def rgb(self, data: mujoco.MjData, camera: int) -> np.ndarray:
         """(H, W, 3) uint8 colour image from camera id ``camera``."""
         self._renderer.update_scene(data, camera=camera)
-        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = bool(self._cfg.shadows)
         return self._renderer.render()
 
     def segmentation(self, data: mujoco.MjData, camera: int) -> np.ndarray:

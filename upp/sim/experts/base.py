@@ -71,7 +71,9 @@ class ExpertConfig:
     """When no face suits the push (the right one is blocked or out of reach), accept worse ones:
     pushing a side far off-centre turns the block until a better face comes round."""
     replan_angle_rad: float = math.radians(65.0)
-    """Re-plan when the face has turned this far from the push (or 10 deg past its planned angle)."""
+    replan_end_angle_rad: float = math.radians(40.0)
+    """Re-plan when the face has turned this far from the push (or 10 deg past its planned angle);
+    an end face cannot steer the block, so it is given up sooner."""
     end_face_weight: float = 0.3
     """Preference of an end face relative to a long side (broadside pushes are steadier)."""
     contact_jitter_m: float = 0.008
@@ -403,9 +405,8 @@ class PushingExpert(ABC):
         assert self.tracker is not None and self.plan is not None
         box = state.box(self.source)
         face = self.plan.contact.face
-        if push_angle(box, face, intent.direction) > max(
-            self.cfg.replan_angle_rad, self.plan.angle_rad + 0.17
-        ):
+        limit = self.cfg.replan_end_angle_rad if face in END_FACES else self.cfg.replan_angle_rad
+        if push_angle(box, face, intent.direction) > max(limit, self.plan.angle_rad + 0.17):
             self._start_retreat(state, "face_turned")
             return None
         contact = Contact(face, self._offset_for(box, face, intent))

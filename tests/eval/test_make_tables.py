@@ -76,7 +76,7 @@ def test_tables_place_each_run_in_its_paper_row(tmp_path: Path):
 def test_bad_inputs_are_reported(tmp_path: Path):
     bad = tmp_path / "eval_x.json"
     bad.write_text("{not json")
-    with pytest.raises(ValueError, match="eval_x.json"):
+    with pytest.raises(ValueError, match=r"eval_x\.json"):
         make_tables.load_results([bad])
     with pytest.raises(FileNotFoundError, match="missing"):
         make_tables.load_results([tmp_path / "missing"])

@@ -204,6 +204,7 @@ class LeRobotWriter:
         from upp.data.reader import LeRobotReader  # the reader validates what we append to
 
         reader = LeRobotReader(self.root)
+        reader.validate()  # never append to a dataset whose files disagree with its metadata
         self.info = copy.deepcopy(reader.info)
         if self.info["fps"] != fps:
             raise ValueError(f"{self.root} was recorded at {self.info['fps']} fps, not {fps}")
@@ -424,7 +425,9 @@ class LeRobotWriter:
         segment = staging / f"segment-{uuid.uuid4().hex}.mp4"
         try:
             encode_video(frames, segment, self.fps, self.video)
-            file, start_s = self._video_files[key], self._video_end_s[key]
+            file = self._video_files[key]
+            # Snap to the frame grid: offsets are k / fps exactly, never an accumulated float sum.
+            start_s = round(self._video_end_s[key] * self.fps) / self.fps
             current = self.root / layout.video_path(self.info, key, *file)
             if start_s > 0 and current.exists():
                 limit_mb = self.info["video_files_size_in_mb"]

@@ -76,7 +76,8 @@ def _arrow_column(x: np.ndarray, ft: dict) -> pa.Array:
     return pa.FixedSizeListArray.from_arrays(flat, shape[0])
 
 
-def _json_dump_atomic_content(obj: Any, path: Path) -> None:
+def _write_json(obj: Any, path: Path) -> None:
+    """JSON as LeRobot writes it (indent 4); atomicity comes from the transaction."""
     with open(path, "w") as f:
         json.dump(obj, f, indent=4, ensure_ascii=False)
 
@@ -320,12 +321,13 @@ class LeRobotWriter:
         task_index = self.tasks.get(episode.task, len(self.tasks))
         columns = self._frame_columns(episode, ep_index, from_index, task_index)
 
-        self._pending_video: dict[str, tuple[tuple[int, int], float]] = {}
         tx = Transaction(self.root)
         try:
-            row = self._stage_data(tx, columns, n)
+            row, data_state = self._stage_data(tx, columns, n)
+            video_state = {}
             for key in self.video_keys:
-                row.update(self._stage_video(tx, key, episode.data[key], n))
+                cols, video_state[key] = self._stage_video(tx, key, episode.data[key], n)
+                row.update(cols)
             tasks = {**self.tasks, episode.task: task_index}
             if new_task:
                 frame = pd.DataFrame(
@@ -333,33 +335,20 @@ class LeRobotWriter:
                 )
                 frame.to_parquet(tx.stage(layout.TASKS_PATH))
             ep_stats = self._episode_stats(episode, columns)
-            row.update(
-                {
-                    "episode_index": ep_index,
-                    "tasks": [episode.task],
-                    "length": n,
-                    "dataset_from_index": from_index,
-                    "dataset_to_index": from_index + n,
-                    layout.SCENE_SEED_COLUMN: None if episode.scene_seed is None else int(episode.scene_seed),
-                    **{layout.EPISODE_METADATA_PREFIX + k: _scalar(v) for k, v in episode.metadata.items()},
-                }
-            )
-            for feature, st in ep_stats.items():
-                for name, value in st.items():
-                    row[f"stats/{feature}/{name}"] = np.asarray(value).tolist()
+            row.update(_episode_row(episode, ep_index, from_index, ep_stats))
             episodes, _, tables = self._episodes.with_row(
                 row, self.info["data_files_size_in_mb"], self.info["chunks_size"]
             )
             for file, table in tables.items():
                 pq.write_table(table, tx.stage(layout.episodes_path(*file)), compression="snappy")
             agg = ep_stats if self._stats is None else stats.aggregate([self._stats, ep_stats])
-            _json_dump_atomic_content(stats.to_json(agg), tx.stage(layout.STATS_PATH))
+            _write_json(stats.to_json(agg), tx.stage(layout.STATS_PATH))
             info = copy.deepcopy(self.info)
             info["total_episodes"] = ep_index + 1
             info["total_frames"] = from_index + n
             info["total_tasks"] = len(tasks)
             info["splits"] = {"train": f"0:{ep_index + 1}"}
-            _json_dump_atomic_content(info, tx.stage(layout.INFO_PATH))
+            _write_json(info, tx.stage(layout.INFO_PATH))
             tx.commit()
         except BaseException:
             self._broken = tx.decided
@@ -368,8 +357,8 @@ class LeRobotWriter:
         # The commit is on disk: update the in-memory state to match.
         self.info, self.tasks, self._stats = info, tasks, agg
         self._episodes = episodes
-        self._data_file, self._data_table = self._pending_data
-        for key, (file, end_s) in self._pending_video.items():
+        self._data_file, self._data_table = data_state
+        for key, (file, end_s) in video_state.items():
             self._video_files[key], self._video_end_s[key] = file, end_s
         if episode.scene_seed is not None:
             self._seeds.add((episode.task, int(episode.scene_seed)))
@@ -406,7 +395,11 @@ class LeRobotWriter:
         )
         return cols
 
-    def _stage_data(self, tx: Transaction, columns: dict[str, np.ndarray], n: int) -> dict:
+    def _stage_data(
+        self, tx: Transaction, columns: dict[str, np.ndarray], n: int
+    ) -> tuple[dict, tuple[tuple[int, int], pa.Table]]:
+        """Stage the data file with the episode's rows appended; returns its episode columns and
+        the new (file, table) state."""
         features = self.info["features"]
         table = pa.table({k: _arrow_column(v, features[k]) for k, v in columns.items()})
         file, old = self._data_file, self._data_table
@@ -417,10 +410,13 @@ class LeRobotWriter:
         if old is not None:
             table = pa.concat_tables([old, table.cast(old.schema)])
         pq.write_table(table, tx.stage(layout.data_path(self.info, *file)), compression="snappy")
-        self._pending_data = (file, table)
-        return {"data/chunk_index": file[0], "data/file_index": file[1]}
+        return {"data/chunk_index": file[0], "data/file_index": file[1]}, (file, table)
 
-    def _stage_video(self, tx: Transaction, key: str, frames: np.ndarray, n: int) -> dict:
+    def _stage_video(
+        self, tx: Transaction, key: str, frames: np.ndarray, n: int
+    ) -> tuple[dict, tuple[tuple[int, int], float]]:
+        """Encode the episode and stage camera ``key``'s file with it appended (verified frame by
+        frame timestamp); returns its episode columns and the new (file, end time) state."""
         staging = self.root / layout.STAGING_DIR
         segment = staging / f"segment-{uuid.uuid4().hex}.mp4"
         try:
@@ -453,13 +449,13 @@ class LeRobotWriter:
         finally:
             segment.unlink(missing_ok=True)
         end_s = start_s + n / self.fps
-        self._pending_video[key] = (file, end_s)
-        return {
+        cols = {
             f"videos/{key}/chunk_index": file[0],
             f"videos/{key}/file_index": file[1],
             f"videos/{key}/from_timestamp": start_s,
             f"videos/{key}/to_timestamp": end_s,
         }
+        return cols, (file, end_s)
 
     def _episode_stats(self, episode: Episode, columns: dict[str, np.ndarray]) -> dict[str, stats.Stats]:
         out = {k: stats.vector_stats(v.reshape(len(v), -1)) for k, v in columns.items()}
@@ -493,3 +489,20 @@ class LeRobotWriter:
 
 def _scalar(v: MetadataValue) -> MetadataValue:
     return v.item() if isinstance(v, np.generic) else v
+
+
+def _episode_row(episode: Episode, ep_index: int, from_index: int, ep_stats: dict[str, stats.Stats]) -> dict:
+    """The meta/episodes columns that do not depend on file placement."""
+    row = {
+        "episode_index": ep_index,
+        "tasks": [episode.task],
+        "length": episode.length,
+        "dataset_from_index": from_index,
+        "dataset_to_index": from_index + episode.length,
+        layout.SCENE_SEED_COLUMN: None if episode.scene_seed is None else int(episode.scene_seed),
+        **{layout.EPISODE_METADATA_PREFIX + k: _scalar(v) for k, v in episode.metadata.items()},
+    }
+    for feature, st in ep_stats.items():
+        for name, value in st.items():
+            row[f"stats/{feature}/{name}"] = np.asarray(value).tolist()
+    return row

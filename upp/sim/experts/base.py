@@ -85,6 +85,8 @@ class ExpertConfig:
     contact_lost_m: float = 0.04
     stall_ticks: int = 30
     stall_progress_m: float = 0.004
+    diverge_m: float = 0.015
+    """Give up a push once the skill's error has grown this much above its best (overshoot)."""
     retreat_m: float = 0.03
     recovery_push_m: float = 0.04
     """When no contact suits the intent, push the block this far towards the workspace centre."""
@@ -432,8 +434,12 @@ class PushingExpert(ABC):
             if self._ticks_since_progress > self.cfg.stall_ticks:
                 self._start_retreat(state, "stalled")
                 return None
-        # Run the target ahead of the contact along the intent; the tracker bounds the speed.
-        target = at_xy + intent.direction * self.cfg.push_lead_m
+            if intent.progress_m > self._best_progress + self.cfg.diverge_m:
+                self._start_retreat(state, "diverging")  # e.g. the block slid past the goal
+                return None
+        # Run the target ahead of the contact, straight into the face (the block travels along the
+        # face normal; the lever arm steers it); the tracker bounds the speed.
+        target = at_xy - face_normal(box, face) * self.cfg.push_lead_m
         in_contact = np.linalg.norm(state.ee_xy_m - at_xy) < 0.006
         speed = intent.speed_m_s if in_contact else min(intent.speed_m_s, self.cfg.engage_speed_m_s)
         return target, yaw, speed

@@ -42,7 +42,9 @@ class Workspace:
 
     def shrunk(self, margin_m: float) -> Workspace:
         """The workspace with every side moved inwards by ``margin_m``."""
-        return Workspace(self.x_min + margin_m, self.x_max - margin_m, self.y_min + margin_m, self.y_max - margin_m)
+        return Workspace(
+            self.x_min + margin_m, self.x_max - margin_m, self.y_min + margin_m, self.y_max - margin_m
+        )
 
     def clip(self, p: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
         return np.array(

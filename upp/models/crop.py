@@ -41,7 +41,7 @@ def crop_goal_vector(
     goal: Tensor, top: Tensor, left: Tensor, image_hw: tuple[int, int], crop_hw: tuple[int, int]
 ) -> Tensor:
     """The goal vectors ``(B, 8)`` of prompts clicked on the full table image, re-expressed on the
-    crop at ``top``, ``left`` (B,) of size ``crop_hw`` (returns a new tensor)."""
+    crop at ``top``, ``left`` ((B,) or scalars) of size ``crop_hw`` (returns a new tensor)."""
     (h, w), (ch, cw) = image_hw, crop_hw
     scale = goal.new_tensor([w / cw, h / ch])  # (2,)
     offset = torch.stack([left, top], dim=-1).to(goal.dtype) / goal.new_tensor([cw, ch])  # (B, 2)
@@ -72,16 +72,16 @@ class PromptAwareCrop(nn.Module):
         self.ratio, self.cameras = float(ratio), tuple(cameras)
 
     def crop_size(self, height: int, width: int) -> tuple[int, int]:
-        return max(1, round(self.ratio * height)), max(1, round(self.ratio * width))
+        return max(1, round(self.ratio * int(height))), max(1, round(self.ratio * int(width)))
 
     def _window(self, b: int, h: int, w: int, device: torch.device) -> tuple[Tensor, Tensor]:
         ch, cw = self.crop_size(h, w)
         if self.training:
             top = torch.randint(0, h - ch + 1, (b,), device=device)
             left = torch.randint(0, w - cw + 1, (b,), device=device)
-        else:
-            top = torch.full((b,), (h - ch) // 2, device=device, dtype=torch.long)
-            left = torch.full((b,), (w - cw) // 2, device=device, dtype=torch.long)
+        else:  # one window for all rows: scalars that broadcast (keeps exported batch size free)
+            top = torch.tensor((int(h) - ch) // 2, device=device)
+            left = torch.tensor((int(w) - cw) // 2, device=device)
         return top, left
 
     def forward(self, batch: Mapping[str, Tensor]) -> dict[str, Tensor]:
@@ -105,8 +105,7 @@ class PromptAwareCrop(nn.Module):
     def _apply(self, images: Tensor, top: Tensor, left: Tensor) -> Tensor:
         ch, cw = self.crop_size(images.shape[-2], images.shape[-1])
         if not self.training:  # same window for all samples: a plain slice
-            h, w = images.shape[-2:]
-            t0, l0 = (h - ch) // 2, (w - cw) // 2
+            t0, l0 = (int(images.shape[-2]) - ch) // 2, (int(images.shape[-1]) - cw) // 2
             return images[..., t0 : t0 + ch, l0 : l0 + cw]
         return crop_batched(images, top, left, ch, cw)
 

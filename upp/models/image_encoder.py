@@ -113,7 +113,7 @@ class CameraEncoder(nn.Module):
 
     def forward(self, batch: Mapping[str, Tensor]) -> Tensor:
         images = [batch[k] for k in self.cameras]  # each (B, T, 3, H, W)
-        shapes = {tuple(x.shape) for x in images}
+        shapes = {tuple(int(s) for s in x.shape) for x in images}
         if len(shapes) != 1:
             raise ValueError(
                 "all cameras must share one shape (they share one backbone pass), got "

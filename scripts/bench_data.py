@@ -5,7 +5,8 @@
 - ``codec``: libsvtav1 vs h264 on the same frames (encode and decode frames/s, PSNR, bytes/frame);
 - ``cache``: decoding the dataset once into the frame cache (frames/s per camera);
 - ``reader``: samples/s of the cached window reader at 240x320 (T_obs=2, T_pred=16, batch 32), with
-  ``--workers`` DataLoader workers (default 1; target >= 2000 samples/s).
+  ``--workers`` DataLoader workers (default 1; target >= 2000 samples/s), and in the main process;
+  the machine's load average is reported because other jobs share the CPUs.
 
 Frames come from the MuJoCo PushEnv (a sweeping end-effector in sampled scenes) so that video sizes
 are realistic; ``--source synthetic`` uses drifting stripes instead.
@@ -193,8 +194,10 @@ def main() -> None:
             "codec": bench_codecs(episodes[0].data[keys.IMAGE_TABLE], tmp),
             "cache": {"decode_frames_per_s_per_camera": round(frames / t_cache, 1)},
             "reader": bench_reader(root, tmp / "cache", args.workers, args.batches),
+            "reader_in_process": bench_reader(root, tmp / "cache", 0, args.batches),
             "torch_threads": torch.get_num_threads(),
             "cpu_count": os.cpu_count(),
+            "load_average_1min": round(os.getloadavg()[0], 2),
         }
         print(json.dumps(result, indent=2))
     finally:

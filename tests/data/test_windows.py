@@ -191,3 +191,19 @@ def test_worker_batches_equal_in_process_batches(dataset, tmp_path):
             torch.testing.assert_close(batch[key], expected[key], rtol=0, atol=0)
         if k == 2:
             break
+
+
+def test_pooled_batch_buffers_are_never_overwritten_while_referenced(dataset, tmp_path):
+    ds = datamodule(dataset, tmp_path).train_set
+    first = ds.__getitems__([0, 1, 2])
+    kept_view = first[keys.IMAGE_WRIST][1]  # a view keeps the buffer alive after the batch is gone
+    snapshot = kept_view.clone()
+    held = ds.__getitems__([3, 4, 5])
+    held_snapshot = held[keys.IMAGE_TABLE].clone()
+    del first
+    for k in range(10):  # other batches of the same shape reuse only unreferenced buffers
+        ds.__getitems__([10 + k, 20 + k, 30 + k])
+    torch.testing.assert_close(kept_view, snapshot, rtol=0, atol=0)
+    torch.testing.assert_close(held[keys.IMAGE_TABLE], held_snapshot, rtol=0, atol=0)
+    pooled = ds._pool._buffers[(3, T_OBS, 3, *HW)]
+    assert 2 <= len(pooled) <= ds._pool.per_shape  # buffers were reused, not allocated per batch

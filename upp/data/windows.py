@@ -16,6 +16,7 @@ DataLoader should use :func:`collate_batch` as its ``collate_fn``.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -162,6 +163,10 @@ class WindowDataset(Dataset):
         lengths = table.lengths[self.episodes]
         self._sample_episode = np.repeat(self.episodes, lengths)  # (M,)
         self._sample_t = np.concatenate([np.arange(n) for n in lengths])  # (M,)
+        self._pool = BufferPool()
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_pool": BufferPool()}  # buffers stay with their process
 
     def __len__(self) -> int:
         return len(self._sample_t)
@@ -185,19 +190,14 @@ class WindowDataset(Dataset):
         act_rows = start[:, None] + np.minimum(act_t, length[:, None] - 1)
         last_rows = start + length - 1  # (B,) the goal image
         b, t_obs = len(idx), self.n_obs_steps
-        # In a DataLoader worker, outputs are allocated in shared memory so that handing the batch
-        # to the main process does not copy it again (the gather below is the only copy).
-        shared = torch.utils.data.get_worker_info() is not None
+        # The gather is the only copy of the frames (see BufferPool and _gather).
+        pool = self._pool if torch.utils.data.get_worker_info() is None else None
         out: dict[str, torch.Tensor] = {}
         for cam in keys.CAMERAS:
             cache = self.frames[cam]
-            out[cam] = _gather(cache.array, np.ravel(obs_rows), (b, t_obs, *cache.shape[1:]), shared)
-        out[keys.GOAL_IMAGE] = _gather(
-            self.frames[keys.IMAGE_TABLE].array,
-            last_rows,
-            (b, *self.frames[keys.IMAGE_TABLE].shape[1:]),
-            shared,
-        )  # (B, 3, H, W)
+            out[cam] = _gather(cache.array, np.ravel(obs_rows), (b, t_obs, *cache.shape[1:]), pool)
+        table = self.frames[keys.IMAGE_TABLE]
+        out[keys.GOAL_IMAGE] = _gather(table.array, last_rows, (b, *table.shape[1:]), pool)  # (B, 3, H, W)
         out[keys.STATE] = torch.from_numpy(self.arrays[keys.STATE][obs_rows])  # (B, T_obs, 7)
         out[keys.ENV_STATE] = torch.from_numpy(self.arrays[keys.ENV_STATE][obs_rows])  # (B, T_obs, E)
         out[keys.GOAL] = torch.from_numpy(self.table.goals[ep])  # (B, 8)
@@ -207,13 +207,42 @@ class WindowDataset(Dataset):
         return out
 
 
-def _gather(frames: np.ndarray, rows: np.ndarray, shape: tuple[int, ...], shared: bool) -> torch.Tensor:
-    """``frames[rows]`` (uint8) reshaped to ``shape``, written straight into a new tensor."""
-    if shared:
+class BufferPool:
+    """Image batch buffers reused once nothing references them any more.
+
+    Why: writing into fresh memory costs a page fault per 4 kB, about half the time of a batch
+    gather; reusing a buffer avoids it. A buffer is handed out again only when its CPython
+    reference count shows that no tensor, view or storage made from it is alive (a tensor made by
+    ``torch.from_numpy`` holds a reference to the array), so a caller never sees its batch
+    overwritten. Used in the main process only: a DataLoader worker's batches go to shared memory.
+    """
+
+    def __init__(self, per_shape: int = 6) -> None:
+        self.per_shape = per_shape
+        self._buffers: dict[tuple[int, ...], list[np.ndarray]] = {}
+
+    def get(self, shape: tuple[int, ...]) -> np.ndarray:
+        pool = self._buffers.setdefault(tuple(shape), [])
+        for buf in pool:
+            if sys.getrefcount(buf) == 3:  # held only by the pool, this loop and getrefcount
+                return buf
+        buf = np.empty(shape, dtype=np.uint8)
+        if len(pool) < self.per_shape:
+            pool.append(buf)
+        return buf
+
+
+def _gather(
+    frames: np.ndarray, rows: np.ndarray, shape: tuple[int, ...], pool: BufferPool | None
+) -> torch.Tensor:
+    """``frames[rows]`` (uint8) reshaped to ``shape``, written straight into the output tensor:
+    a pooled buffer in the main process, new shared memory in a DataLoader worker (``pool`` None;
+    then handing the batch to the main process copies nothing)."""
+    if pool is None:
         storage = torch.UntypedStorage._new_shared(int(np.prod(shape)))
         out = torch.empty(0, dtype=torch.uint8).set_(storage).view(shape)
     else:
-        out = torch.empty(shape, dtype=torch.uint8)
+        out = torch.from_numpy(pool.get(shape))
     np.take(frames, rows, axis=0, out=out.numpy().reshape(len(rows), *frames.shape[1:]))
     return out
 

@@ -167,6 +167,15 @@ def probe_video(path: Path) -> VideoProbe:
         )
 
 
+def frame_count(path: Path) -> tuple[int, float]:
+    """(number of frames, duration in seconds) from the container's index, without demuxing."""
+    with _open(path) as container:
+        stream = container.streams.video[0]
+        if stream.duration is None or not stream.frames:
+            raise VideoError(f"{path}: the container does not index its frames")
+        return int(stream.frames), float(stream.duration * stream.time_base)
+
+
 def decode_video(
     path: Path,
     start_s: float,

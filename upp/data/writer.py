@@ -50,7 +50,7 @@ from upp.data import layout, stats
 from upp.data.atomic import Transaction, recover
 from upp.data.episode import Episode, MetadataValue, validate_episode
 from upp.data.episodes_table import EpisodesTable
-from upp.data.video import VideoOptions, concat_videos, encode_video, probe_video
+from upp.data.video import VideoOptions, concat_videos, encode_video, frame_count, probe_video
 
 _CODEC_NAMES = {"libsvtav1": "av1", "h264": "h264"}  # encoder -> codec name stored in info.json
 
@@ -431,19 +431,25 @@ class LeRobotWriter:
                     file, start_s = layout.next_file(*file, self.info["chunks_size"]), 0.0
             else:
                 start_s = 0.0
+            # Verify the episode's own frames (cheap), then the appended file from its index only:
+            # demuxing the whole file after every episode would cost O(file size) once more.
+            probe = probe_video(segment)
+            expected = np.arange(n) / self.fps
+            if len(probe.frame_times_s) != n or np.abs(probe.frame_times_s - expected).max() > 1e-6:
+                raise RuntimeError(
+                    f"{key}: the encoder produced {len(probe.frame_times_s)} frames, not {n} at i/{self.fps} s"
+                )
             target = tx.stage(layout.video_path(self.info, key, *file))
             if start_s > 0:
                 concat_videos([current, segment], target)
+                frames, duration_s = frame_count(target)
+                want = round(start_s * self.fps) + n
+                if frames != want or abs(duration_s - want / self.fps) > layout.TIMESTAMP_TOLERANCE_S:
+                    raise RuntimeError(
+                        f"{key}: appending gave {frames} frames over {duration_s:.4f} s, expected {want} frames"
+                    )
             else:
                 os.replace(segment, target)
-            probe = probe_video(target)
-            expected = start_s + np.arange(n) / self.fps
-            got = probe.frame_times_s[-n:] if len(probe.frame_times_s) >= n else probe.frame_times_s
-            if len(got) != n or np.abs(got - expected).max() > layout.TIMESTAMP_TOLERANCE_S:
-                raise RuntimeError(
-                    f"{key}: encoded video does not hold {n} frames at {start_s:.4f} s + i/{self.fps} "
-                    f"(got {len(probe.frame_times_s)} frames)"
-                )
             if "info" not in self.info["features"][key]:
                 self.info["features"][key]["info"] = probe.info()
         finally:

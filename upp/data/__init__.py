@@ -33,9 +33,26 @@ Reading and validation (``upp.data.reader``)
     DatasetError(path, problem)   ValueError naming the file and the problem
 
 Training (``upp.data.cache``, ``upp.data.windows``, ``upp.data.datamodule``)
-    FrameCache.build_or_load(reader, key, height, width, cache_dir) -> FrameCache  (memory-mapped uint8)
-    WindowDataset(...) -> batches keyed exactly as ``upp.keys`` documents
-    PushDataModule(root, tasks="all", val_fraction=0.1, batch_size=..., ...) with ``.stats``
+    FrameCache.build_or_load(reader, key, height, width, cache_dir) -> FrameCache
+        every frame of camera ``key`` decoded once into ``cache_dir/<key>_<H>x<W>.u8``
+        (memory-mapped uint8 (N, 3, H, W), row = global frame index; rebuilt when the dataset's
+        fingerprint changes). Picklable by path for DataLoader workers.
+    episode_table(reader, prompts_px, image_hw) -> EpisodeTable (starts, lengths, tasks, goals, task_indices)
+    select_episodes(table, tasks) -> episode indices;  split_episodes(episodes, tasks, val_fraction, seed)
+        -> (train, val) by episode, seeded, stratified by task
+    normalization_stats(arrays, table, episodes) -> {key: {min, max, mean, std}} (torch, (D,))
+    WindowDataset(arrays, frames, table, episodes, n_obs_steps, horizon)
+        ds[i] / ds.__getitems__(indices) -> dict keyed exactly as ``upp.keys`` documents (images
+        uint8 (T_obs, 3, H, W)); DataLoaders use ``collate_fn=collate_batch``.
+    PushDataModule(root, tasks="all", val_fraction=0.1, batch_size=32, num_workers=4, n_obs_steps=2,
+                   horizon=16, image_height=240, image_width=320, seed=0, cache_root="outputs/cache")
+        .setup(stage) validates, filters, splits, builds the caches; .stats (train split);
+        .train_dataloader(), .val_dataloader(). Hydra: ``conf/data/lerobot.yaml``.
+
+Helpers
+    upp.data.atomic.atomic_write_text(path, text)   replace a file atomically (tmp, fsync, rename)
+    upp.data.stats.vector_stats / image_stats / aggregate   LeRobot-layout feature statistics
+    upp.data.video.encode_video / concat_videos / probe_video / decode_video
 
 Command line: ``upp-data check PATH`` and ``upp-data show PATH --episode K --out FILE``
 (``upp.data.cli``).

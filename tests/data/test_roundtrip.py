@@ -104,12 +104,14 @@ def test_stats_json_matches_the_data(dataset, episodes):
 
 
 def test_h264_round_trip(tmp_path):
-    ep = make_episode(3, 8)
-    root = write_dataset(tmp_path / "h264", [ep], video=VideoOptions(codec="h264", crf=18))
+    """H.264 (with B-frames: decode order differs from presentation order) appends and reads back."""
+    eps = [make_episode(s, n) for s, n in [(3, 8), (4, 5), (5, 9)]]
+    root = write_dataset(tmp_path / "h264", eps, video=VideoOptions(codec="h264", crf=18))
     reader = LeRobotReader(root)
     reader.validate(decode=True)
     assert reader.features[keys.IMAGE_TABLE]["info"]["video.codec"] == "h264"
-    assert_same_frames(np.stack(list(reader.episode_frames(keys.IMAGE_TABLE, 0))), ep.data[keys.IMAGE_TABLE])
+    for e, ep in enumerate(eps):
+        assert_same_frames(np.stack(list(reader.episode_frames(keys.IMAGE_TABLE, e))), ep.data[keys.IMAGE_TABLE])
 
 
 def test_files_rotate_at_the_size_limits(tmp_path):

@@ -3,6 +3,7 @@
 - ``write``: LeRobotWriter throughput (frames/s through ``add_episode``: two cameras encoded, stats,
   atomic commit), and bytes per frame on disk;
 - ``codec``: libsvtav1 vs h264 on the same frames (encode and decode frames/s, PSNR, bytes/frame);
+  h264 both at LeRobot's crf 30 and at crf 20, about AV1's quality at crf 30;
 - ``cache``: decoding the dataset once into the frame cache (frames/s per camera);
 - ``reader``: samples/s of the cached window reader at 240x320 (T_obs=2, T_pred=16, batch 32), with
   ``--workers`` DataLoader workers (default 1; target >= 2000 samples/s), and in the main process;
@@ -103,16 +104,18 @@ def psnr_db(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def bench_codecs(frames: np.ndarray, tmp: Path) -> dict:
+    """libsvtav1 at the default crf 30 against h264 at the same crf (LeRobot's setting) and at
+    crf 20 (about the PSNR of AV1 at crf 30)."""
     out = {}
-    for codec in ("libsvtav1", "h264"):
-        path = tmp / f"{codec}.mp4"
+    for codec, crf in (("libsvtav1", 30), ("h264", 30), ("h264", 20)):
+        path = tmp / f"{codec}-{crf}.mp4"
         t0 = time.perf_counter()
-        encode_video(frames, path, keys.FPS, VideoOptions(codec=codec))
+        encode_video(frames, path, keys.FPS, VideoOptions(codec=codec, crf=crf))
         t_enc = time.perf_counter() - t0
         t0 = time.perf_counter()
         decoded = np.stack(list(decode_video(path, 0.0, len(frames), keys.FPS)))
         t_dec = time.perf_counter() - t0
-        out[codec] = {
+        out[f"{codec}_crf{crf}"] = {
             "encode_fps": round(len(frames) / t_enc, 1),
             "decode_fps": round(len(frames) / t_dec, 1),
             "psnr_db": round(psnr_db(decoded, frames), 2),

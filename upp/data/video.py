@@ -4,10 +4,12 @@ Frame ``i`` of a file sits at ``i / fps`` seconds (pts in the stream's time base
 mp4 per camera: an episode is encoded on its own, then appended to the camera's current file by
 copying packets (no re-encoding) with their timestamps shifted by the frames already there.
 
-Codec choice (``VideoOptions.codec``): ``libsvtav1`` (AV1, LeRobot's default) is the default. At
-320x240 on this machine both encoders run at ~750 frames/s (SVT-AV1 at preset 12, x264 at
-``veryfast``), AV1 files are ~30% smaller at similar PSNR and decode about twice as fast (dav1d), and
-it is what LeRobot's tools expect. ``h264`` (libx264) is there for players without AV1 support.
+Codec choice (``VideoOptions.codec``): ``libsvtav1`` (AV1, LeRobot's default) is the default. On
+rendered 320x240 PushEnv frames (``scripts/bench_data.py``) both encoders run at ~700 frames/s on
+one core here (SVT-AV1 preset 12, x264 ``veryfast``); at equal quality AV1 files are 20-25% smaller
+(crf 30: 38.6 dB, 1.5 kB/frame; H.264 needs crf 20 for 38.5 dB at 2.0 kB/frame); both decode at
+2000+ frames/s, which matters little since training decodes once into the frame cache. AV1 is also
+what LeRobot's tools write and expect. ``h264`` (libx264) is there for players without AV1.
 """
 
 from __future__ import annotations

@@ -111,7 +111,9 @@ def test_h264_round_trip(tmp_path):
     reader.validate(decode=True)
     assert reader.features[keys.IMAGE_TABLE]["info"]["video.codec"] == "h264"
     for e, ep in enumerate(eps):
-        assert_same_frames(np.stack(list(reader.episode_frames(keys.IMAGE_TABLE, e))), ep.data[keys.IMAGE_TABLE])
+        assert_same_frames(
+            np.stack(list(reader.episode_frames(keys.IMAGE_TABLE, e))), ep.data[keys.IMAGE_TABLE]
+        )
 
 
 def test_files_rotate_at_the_size_limits(tmp_path):

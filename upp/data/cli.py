@@ -25,6 +25,8 @@ from upp.prompt import TASKS, Prompt
 def summary(reader: LeRobotReader) -> str:
     """A human-readable description of the dataset."""
     info = reader.info
+    n_videos = len(list(reader.root.glob("videos/*/*/*.mp4")))
+    size_mb = sum(p.stat().st_size for p in reader.root.rglob("*") if p.is_file()) / 2**20
     seconds = reader.num_frames / reader.fps
     duration = f"{seconds / 60:.1f} min" if seconds >= 120 else f"{seconds:.1f} s"
     lines = [
@@ -33,8 +35,12 @@ def summary(reader: LeRobotReader) -> str:
         f"episodes  {reader.num_episodes}",
         f"frames    {reader.num_frames} ({duration} at {reader.fps} fps)",
         "tasks     " + ", ".join(f"{t}: {n}" for t, n in sorted(reader.task_counts().items())),
-        "features",
+        f"files     {len(reader.data_files())} data parquet, {n_videos} mp4, {size_mb:.1f} MB on disk",
     ]
+    if keys.PROMPT in reader.features:
+        w, h = prompt_image_size(reader)
+        lines.append(f"prompts   pixels on a {w}x{h} table image")
+    lines.append("features")
     for key, ft in reader.features.items():
         extra = ""
         if ft["dtype"] == "video":

@@ -199,3 +199,9 @@ def test_prompt_image_size_must_match_the_dataset(tmp_path):
     ep.prompt_image_size = (640, 480)
     with pytest.raises(ValueError, match=r"clicked on a 640x480 image .* 64x48"):
         write_dataset(tmp_path / "ds", [ep])
+
+
+def test_a_refused_open_leaves_the_dataset_clean(dataset):
+    with pytest.raises(ValueError, match="features differ"):
+        LeRobotWriter(dataset, push_features((HW[0] * 2, HW[1]), HW))
+    assert not (dataset / layout.STAGING_DIR).exists()

@@ -132,22 +132,39 @@ class LeRobotWriter:
 
     def _acquire_lock(self) -> None:
         staging = self.root / layout.STAGING_DIR
-        staging.mkdir(exist_ok=True)
-        fd = os.open(staging / layout.LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
+        path = staging / layout.LOCK_NAME
+        while True:
+            staging.mkdir(exist_ok=True)
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                raise RuntimeError(
+                    f"{self.root} is open in another writer; use one writer process per dataset"
+                ) from None
+            try:  # the previous holder may have removed the file between our open and flock
+                same = os.stat(path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                self._lock_fd = fd
+                return
             os.close(fd)
-            raise RuntimeError(
-                f"{self.root} is open in another writer; use one writer process per dataset"
-            ) from None
-        self._lock_fd = fd
 
     def _release_lock(self) -> None:
-        if self._lock_fd is not None:
-            fcntl.flock(self._lock_fd, fcntl.LOCK_UN)
-            os.close(self._lock_fd)
-            self._lock_fd = None
+        """Remove the lock file (while still holding it), unlock, and drop the staging folder
+        if nothing else is left in it."""
+        if self._lock_fd is None:
+            return
+        staging = self.root / layout.STAGING_DIR
+        with contextlib.suppress(FileNotFoundError):
+            (staging / layout.LOCK_NAME).unlink()
+        fcntl.flock(self._lock_fd, fcntl.LOCK_UN)
+        os.close(self._lock_fd)
+        self._lock_fd = None
+        with contextlib.suppress(OSError):
+            staging.rmdir()
 
     def _create(
         self,
@@ -476,11 +493,7 @@ class LeRobotWriter:
         if self._lock_fd is None:
             return
         self._buffer = {}
-        staging = self.root / layout.STAGING_DIR
         self._release_lock()
-        with contextlib.suppress(OSError):
-            (staging / layout.LOCK_NAME).unlink()
-            staging.rmdir()
 
     def __enter__(self) -> LeRobotWriter:
         return self

@@ -98,30 +98,33 @@ class ResNetTrunk(nn.Module):
 
 
 class SmallCNN(nn.Module):
-    """A few stride-2 conv + GroupNorm + ReLU stages, for CPU runs: (N, 3, H, W) -> (N, C, H/2^S, W/2^S).
+    """Stride-2 conv stages with GroupNorm + ReLU, for CPU runs: (N, 3, H, W) -> (N, C, H/2^S, W/2^S).
 
     Args:
         channels: output channels of each stage (each stage halves the resolution).
-        groups: GroupNorm groups per stage (clipped to the channel count).
+        convs_per_stage: 3x3 convs per stage (the first has stride 2).
+        groups: GroupNorm groups per stage (1 when it does not divide the channels).
     """
 
-    def __init__(self, channels: Sequence[int] = (32, 64, 128), groups: int = 8) -> None:
+    def __init__(
+        self, channels: Sequence[int] = (16, 32, 64, 128), convs_per_stage: int = 1, groups: int = 8
+    ) -> None:
         super().__init__()
         channels = [int(c) for c in channels]
         if not channels or min(channels) <= 0:
             raise ValueError(f"channels must be a non-empty list of positive ints, got {channels}")
+        if convs_per_stage < 1:
+            raise ValueError(f"convs_per_stage must be >= 1, got {convs_per_stage}")
         layers: list[nn.Module] = []
         c_in = 3
         for c in channels:
             g = groups if c % groups == 0 else 1
-            layers += [
-                nn.Conv2d(c_in, c, 3, stride=2, padding=1),
-                nn.GroupNorm(g, c),
-                nn.ReLU(inplace=True),
-                nn.Conv2d(c, c, 3, padding=1),
-                nn.GroupNorm(g, c),
-                nn.ReLU(inplace=True),
-            ]
+            for i in range(convs_per_stage):
+                layers += [
+                    nn.Conv2d(c_in if i == 0 else c, c, 3, stride=2 if i == 0 else 1, padding=1),
+                    nn.GroupNorm(g, c),
+                    nn.ReLU(inplace=True),
+                ]
             c_in = c
         self.body = nn.Sequential(*layers)
         self.out_channels = channels[-1]

@@ -43,13 +43,17 @@ def crop_goal_vector(
     """The goal vectors ``(B, 8)`` of prompts clicked on the full table image, re-expressed on the
     crop at ``top``, ``left`` ((B,) or scalars) of size ``crop_hw`` (returns a new tensor)."""
     (h, w), (ch, cw) = image_hw, crop_hw
-    scale = goal.new_tensor([w / cw, h / ch])  # (2,)
-    offset = torch.stack([left, top], dim=-1).to(goal.dtype) / goal.new_tensor([cw, ch])  # (B, 2)
+
+    def move(u: Tensor) -> Tensor:  # (B, 2) normalized on the image -> normalized on the crop
+        x = u[:, 0] * (w / cw) - left.to(u.dtype) / cw
+        y = u[:, 1] * (h / ch) - top.to(u.dtype) / ch
+        return torch.stack([x, y], dim=-1)
+
     is_null = goal[:, _NULL] > 0.5  # (B,)
     is_direction = goal[:, _SINGULATION] > 0.5  # (B,) slots 6:8 hold a direction, not a pixel
-    u1 = torch.where(is_null[:, None], goal[:, 4:6], goal[:, 4:6] * scale - offset)
+    u1 = torch.where(is_null[:, None], goal[:, 4:6], move(goal[:, 4:6]))
     moves_u2 = ~(is_null | is_direction)
-    u2 = torch.where(moves_u2[:, None], goal[:, 6:8] * scale - offset, goal[:, 6:8])
+    u2 = torch.where(moves_u2[:, None], move(goal[:, 6:8]), goal[:, 6:8])
     return torch.cat([goal[:, :4], u1, u2], dim=-1)  # (B, 8)
 
 
@@ -80,8 +84,8 @@ class PromptAwareCrop(nn.Module):
             top = torch.randint(0, h - ch + 1, (b,), device=device)
             left = torch.randint(0, w - cw + 1, (b,), device=device)
         else:  # one window for all rows: scalars that broadcast (keeps exported batch size free)
-            top = torch.tensor((int(h) - ch) // 2, device=device)
-            left = torch.tensor((int(w) - cw) // 2, device=device)
+            top = torch.full((), (int(h) - ch) // 2, device=device, dtype=torch.long)  # a fill, not a copy
+            left = torch.full((), (int(w) - cw) // 2, device=device, dtype=torch.long)
         return top, left
 
     def forward(self, batch: Mapping[str, Tensor]) -> dict[str, Tensor]:

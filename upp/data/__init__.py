@@ -50,7 +50,7 @@ Training (``upp.data.cache``, ``upp.data.windows``, ``upp.data.datamodule``)
         .train_dataloader(), .val_dataloader(). Hydra: ``conf/data/lerobot.yaml``.
 
 Helpers
-    upp.data.atomic.atomic_write_text(path, text)   replace a file atomically (tmp, fsync, rename)
+    upp.fileio.atomic_write_text(path, text)       replace a file atomically (tmp, fsync, rename)
     upp.data.stats.vector_stats / image_stats / aggregate   LeRobot-layout feature statistics
     upp.data.video.encode_video / concat_videos / probe_video / decode_video
 

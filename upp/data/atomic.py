@@ -25,6 +25,7 @@ import uuid
 from pathlib import Path
 
 from upp.data.layout import JOURNAL_NAME, STAGING_DIR
+from upp.fileio import atomic_write_text
 
 _JOURNAL_VERSION = 1
 
@@ -98,31 +99,8 @@ class Transaction:
         self._done = True
 
 
-def atomic_write_text(path: str | Path, text: str) -> None:
-    """Replace ``path`` with ``text`` atomically: readers see the old or the new content, never a
-    partial file (temporary file in the same folder, fsync, rename, fsync the folder)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        with open(tmp, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    fsync_path(path.parent)
-
-
 def _write_json_durable(path: Path, obj: dict) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        json.dump(obj, f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    fsync_path(path.parent)
+    atomic_write_text(path, json.dumps(obj))
 
 
 def _apply(root: Path, journal: dict) -> None:

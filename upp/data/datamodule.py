@@ -20,7 +20,7 @@ from torch.utils.data import DataLoader
 from upp import keys
 from upp.data.cache import FrameCache
 from upp.data.reader import LeRobotReader
-from upp.data.sampler import EpochShuffleSampler
+from upp.data.sampler import EpochShuffleSampler, loader_generator
 from upp.data.synthetic import resolve_tasks
 from upp.data.windows import (
     LOW_DIM_KEYS,
@@ -135,6 +135,7 @@ class PushDataModule(L.LightningDataModule):
             collate_fn=collate_batch,
             persistent_workers=self.num_workers > 0,
             pin_memory=torch.cuda.is_available(),
+            generator=loader_generator(self.seed + (0 if shuffle else 1)),  # leaves the global RNG alone
         )
 
     def train_dataloader(self) -> DataLoader:

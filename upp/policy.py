@@ -18,6 +18,7 @@ conditioner) and regresses the objective's target on the non-padded steps.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -76,17 +77,13 @@ class Policy(nn.Module):
                 f"need n_obs_steps >= 1 and 1 <= n_action_steps <= horizon, got n_obs_steps={n_obs_steps}, "
                 f"horizon={horizon}, n_action_steps={n_action_steps}"
             )
-        if not (
-            isinstance(cfg_scale, int | float) and cfg_scale == cfg_scale and abs(cfg_scale) != float("inf")
-        ):
+        if not (isinstance(cfg_scale, int | float) and math.isfinite(cfg_scale)):
             raise ValueError(f"cfg_scale must be a finite number, got {cfg_scale!r}")
         if num_inference_steps is not None and num_inference_steps < 1:
             raise ValueError(f"num_inference_steps must be >= 1 or None, got {num_inference_steps}")
-        self.n_obs_steps, self.horizon, self.n_action_steps = (
-            int(n_obs_steps),
-            int(horizon),
-            int(n_action_steps),
-        )
+        self.n_obs_steps = int(n_obs_steps)  # T_obs
+        self.horizon = int(horizon)  # T_pred
+        self.n_action_steps = int(n_action_steps)  # T_exec
         self.cfg_scale = float(cfg_scale)
         self.num_inference_steps = int(num_inference_steps or objective.default_num_steps)
         self.image_shape = tuple(int(s) for s in image_shape) if image_shape is not None else None
@@ -117,7 +114,7 @@ class Policy(nn.Module):
     # ------------------------------------------------------------------ description
     @property
     def conditioning(self) -> str:
-        """ "prompt", "goal_image" or "none"."""
+        """The goal conditioning: ``"prompt"``, ``"goal_image"`` or ``"none"``."""
         return self.goal_encoder.name
 
     @property
@@ -146,6 +143,9 @@ class Policy(nn.Module):
             "objective": self.objective.name,
             "encoder": type(self.encoder).__name__,
             "weights_source": image_encoder.weights_source if image_encoder is not None else "none",
+            "backbone_norm": getattr(image_encoder.trunk, "norm", None)
+            if image_encoder is not None
+            else None,
             "num_inference_steps": self.num_inference_steps,
             "cfg_scale": self.cfg_scale,
             "parameters": sum(p.numel() for p in self.parameters()),

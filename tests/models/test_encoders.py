@@ -96,3 +96,16 @@ def test_lowdim_and_observation_encoders():
     assert tokens.shape == (3, 2, 32)
     with pytest.raises(ValueError, match="expected 2 observation steps"):
         obs(feats[:, :1], torch.randn(3, 1, 7), torch.randn(3, 8))
+
+
+def test_rebuilding_with_the_wrong_norm_is_a_clear_error(tmp_path: Path):
+    path = tmp_path / "r18.pth"
+    torch.save(torchvision.models.resnet18(weights=None).state_dict(), path)
+    trained = ResNetTrunk("resnet18", weights="imagenet", weights_path=str(path))  # BatchNorm
+    elsewhere = ResNetTrunk("resnet18", weights="imagenet", weights_path=str(tmp_path / "missing.pth"))
+    assert (trained.norm, elsewhere.norm) == ("batch", "group")
+    with pytest.raises(RuntimeError, match="rebuild it with norm='batch'"):
+        elsewhere.load_state_dict(trained.state_dict())
+    rebuilt = ResNetTrunk("resnet18", weights=None, norm="batch")
+    rebuilt.load_state_dict(trained.state_dict())
+    torch.testing.assert_close(rebuilt.body[1].running_var, trained.body[1].running_var)

@@ -78,3 +78,7 @@ def test_default_steps_and_errors():
         Diffusion().timesteps(101, torch.device("cpu"))
     with pytest.raises(ValueError, match="beta_schedule must be one of"):
         Diffusion(beta_schedule="sigmoid")
+    with pytest.raises(ValueError, match="integers"):
+        Diffusion().training_example(torch.zeros(2, 16, 7), time=torch.tensor([0.5, 0.2]))
+    with pytest.raises(ValueError, match="must be in \\[0, 100\\)"):
+        Diffusion().training_example(torch.zeros(2, 16, 7), time=torch.tensor([0, 100]))

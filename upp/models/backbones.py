@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import torch
 import torchvision
@@ -26,6 +27,7 @@ _RESNETS = {
     "resnet34": (torchvision.models.resnet34, torchvision.models.ResNet34_Weights.IMAGENET1K_V1, 512),
 }
 WEIGHT_CHOICES = (None, "imagenet")
+NORM_CHOICES = ("auto", "batch", "group")
 
 
 def batchnorm_to_groupnorm(module: nn.Module, channels_per_group: int = 16) -> nn.Module:
@@ -57,6 +59,9 @@ class ResNetTrunk(nn.Module):
         weights_path: explicit checkpoint file; None means the torch hub cache.
         weights_required: with ``weights="imagenet"``, raise when the file is missing instead of
             falling back to random init (with a warning and ``weights_source == "none"``).
+        norm: "auto" (BatchNorm with pretrained weights, GroupNorm without), "batch" or "group".
+            Rebuilding a trained policy on a machine without the ImageNet file needs the norm it
+            was trained with: pass ``norm`` explicitly there (``Policy.describe()`` records it).
     """
 
     def __init__(
@@ -65,12 +70,15 @@ class ResNetTrunk(nn.Module):
         weights: str | None = None,
         weights_path: str | None = None,
         weights_required: bool = False,
+        norm: str = "auto",
     ) -> None:
         super().__init__()
         if arch not in _RESNETS:
             raise ValueError(f"arch must be one of {sorted(_RESNETS)}, got {arch!r}")
         if weights not in WEIGHT_CHOICES:
             raise ValueError(f"weights must be one of {list(WEIGHT_CHOICES)}, got {weights!r}")
+        if norm not in NORM_CHOICES:
+            raise ValueError(f"norm must be one of {list(NORM_CHOICES)}, got {norm!r}")
         build, _, self.out_channels = _RESNETS[arch]
         net = build(weights=None)
         self.weights_source = "none"
@@ -89,9 +97,20 @@ class ResNetTrunk(nn.Module):
                     "ImageNet weights for %s not found at %s: using random init + GroupNorm", arch, path
                 )
         self.pretrained = self.weights_source != "none"
-        if not self.pretrained:
+        self.norm = norm if norm != "auto" else ("batch" if self.pretrained else "group")
+        if self.norm == "group":
             batchnorm_to_groupnorm(net)
         self.body = nn.Sequential(*list(net.children())[:-2])  # drop avgpool and fc
+
+    def _load_from_state_dict(self, state_dict: Any, prefix: str, *args: Any, **kwargs: Any) -> None:
+        has_bn_stats = any(k.startswith(prefix) and k.endswith("running_mean") for k in state_dict)
+        if any(k.startswith(prefix) for k in state_dict) and has_bn_stats != (self.norm == "batch"):
+            saved = "batch" if has_bn_stats else "group"
+            raise RuntimeError(
+                f"the checkpoint's {prefix or 'trunk'} uses {saved} norm but this trunk was built with "
+                f"{self.norm} norm (weights_source={self.weights_source!r}); rebuild it with norm={saved!r}"
+            )
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     def forward(self, x: Tensor) -> Tensor:
         return self.body(x)  # (N, 512, H/32, W/32)
@@ -130,6 +149,7 @@ class SmallCNN(nn.Module):
         self.out_channels = channels[-1]
         self.weights_source = "none"
         self.pretrained = False
+        self.norm = "group"
 
     def forward(self, x: Tensor) -> Tensor:
         return self.body(x)

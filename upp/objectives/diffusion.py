@@ -102,10 +102,14 @@ class Diffusion(Objective):
         """actions (B, T, D) = x_0; noise = eps; time = integer timesteps t (B,) in [0, T) (default uniform)."""
         noise = check_noise(noise, actions)
         b = actions.shape[0]
-        t = torch.randint(0, self.num_train_steps, (b,), device=actions.device) if time is None else time
-        t = t.to(device=actions.device, dtype=torch.long)
-        if t.shape != (b,):
-            raise ValueError(f"timesteps must have shape ({b},), got {tuple(t.shape)}")
+        if time is None:
+            t = torch.randint(0, self.num_train_steps, (b,), device=actions.device)
+        else:  # injected (tests): integer steps, checked on the host once
+            if time.is_floating_point() or time.shape != (b,):
+                raise ValueError(f"timesteps must be ({b},) integers, got {time.dtype} {tuple(time.shape)}")
+            if bool((time < 0).any() | (time >= self.num_train_steps).any()):
+                raise ValueError(f"timesteps must be in [0, {self.num_train_steps}), got {time.tolist()}")
+            t = time.to(device=actions.device, dtype=torch.long)
         abar = self.alphas_cumprod[t].view(b, *([1] * (actions.dim() - 1)))
         noisy = abar.sqrt() * actions + (1 - abar).sqrt() * noise
         target = noise if self.prediction_type == "epsilon" else actions

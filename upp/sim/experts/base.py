@@ -107,13 +107,15 @@ class PushIntent:
     ``direction``: unit (2,) world direction the block's centre should move; ``rotation_rad``: the
     signed turn still wanted, or None when the orientation is free (the block is then steered so
     that it travels along ``direction``); ``speed_m_s``: pushing speed; ``progress_m``: a
-    scalar error that should fall while pushing (stall detection).
+    scalar error that should fall while pushing (stall detection); ``sides_only``: push only on
+    the long sides (the block then travels broadside, its long axis across the direction).
     """
 
     direction: np.ndarray
     speed_m_s: float
     progress_m: float
     rotation_rad: float | None = None
+    sides_only: bool = False
 
 
 @dataclass
@@ -191,6 +193,7 @@ class PushingExpert(ABC):
         self.retreat_target: np.ndarray | None = None
         self.avoid_faces: set[int] = set()
         self.recovery_from: np.ndarray | None = None
+        self.recovery_dir: np.ndarray | None = None
         self.stats = ExpertStats()
         self._best_progress = math.inf
         self._ticks_since_progress = 0
@@ -228,19 +231,42 @@ class PushingExpert(ABC):
         return self.tracker.xy, self.tracker.yaw, self.cfg.max_speed_m_s
 
     def _recovery_intent(self, state: PlanarState) -> PushIntent | None:
-        """While recovering: push the block towards the workspace centre, ``recovery_push_m`` far."""
+        """While recovering: push the block ``recovery_push_m`` straight into its reachable face
+        that points most towards the workspace centre (any reachable one that keeps the block
+        inside the workspace, if none points inwards)."""
         if self.recovery_from is None:
             return None
         p = state.object_poses[self.source, :2]
         moved = float(np.linalg.norm(p - self.recovery_from))
-        if moved > self.cfg.recovery_push_m:
+        if moved > self.cfg.recovery_push_m or self.recovery_dir is None:
             self.recovery_from = None
             if self.phase == "push":
                 self._start_retreat(state, "recovered")
             return None
-        centre = self.workspace.center
-        direction = unit(centre - p) if np.linalg.norm(centre - p) > 1e-3 else np.array([1.0, 0.0])
-        return PushIntent(direction, self.cfg.engage_speed_m_s, progress_m=self.cfg.recovery_push_m - moved)
+        return PushIntent(self.recovery_dir, self.cfg.engage_speed_m_s, self.cfg.recovery_push_m - moved)
+
+    def _start_recovery(self, state: PlanarState) -> None:
+        box = state.box(self.source)
+        inward = self.workspace.center - box.center
+        inward = unit(inward) if np.linalg.norm(inward) > 1e-3 else np.array([1.0, 0.0])
+        others = state.boxes(exclude=(self.source,))
+        best, self.recovery_dir = -math.inf, None
+        region = self.workspace.shrunk(0.02)
+        for face in range(4):
+            push = -face_normal(box, face)
+            pre_xy, yaw = ee_pose_at(box, Contact(face, 0.0), self.footprint, self.cfg.standoff_m)
+            if not self.workspace.contains(pre_xy) or float(push @ inward) <= best:
+                continue
+            if not region.contains(box.center + push * self.cfg.recovery_push_m):
+                continue
+            if (
+                self.footprint.clearance(pre_xy, yaw, others) < self.cfg.pad_clearance_m
+                and not self.may_touch_others()
+            ):
+                continue
+            best, self.recovery_dir = float(push @ inward), push
+        self.stats.count("recovery")
+        self.recovery_from = box.center
 
     def _start_retreat(self, state: PlanarState, reason: str) -> None:
         self.stats.count(reason)
@@ -280,9 +306,9 @@ class PushingExpert(ABC):
             if self.plan is None and self.recovery_from is None:
                 # No face suits the push (the block is against the workspace edge or boxed in):
                 # first push it a little towards the middle of the workspace.
-                self.stats.count("recovery")
-                self.recovery_from = box.center
-                self.plan = self._plan_contact(state, self._recovery_intent(state))
+                self._start_recovery(state)
+                recovery = self._recovery_intent(state)
+                self.plan = None if recovery is None else self._plan_contact(state, recovery)
             if self.plan is None:
                 self.stats.plan_failures += 1
                 return None
@@ -329,7 +355,7 @@ class PushingExpert(ABC):
         for face in range(4):
             angle = push_angle(box, face, intent.direction)
             is_end = face in END_FACES
-            if angle > (end_max_rad if is_end else side_max_rad):
+            if (is_end and intent.sides_only) or angle > (end_max_rad if is_end else side_max_rad):
                 continue
             weight = math.cos(angle) ** 2 * (self.cfg.end_face_weight if is_end else 1.0) + 1e-3
             if face in self.avoid_faces:

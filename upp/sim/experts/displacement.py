@@ -11,7 +11,7 @@ import numpy as np
 
 from upp.sim.experts.base import PushingExpert, PushIntent
 from upp.sim.experts.geometry import unit
-from upp.sim.experts.planner import NoPathError, path_length, plan_path
+from upp.sim.experts.planner import NoPathError, Workspace, path_length, plan_path
 from upp.sim.experts.state import PlanarState
 
 ROUTE_SWITCH_M = 0.03
@@ -23,11 +23,18 @@ ROUTE_EDGE_MARGIN_M = 0.04
 
 
 def block_route(
-    state: PlanarState, source: int, goal_xy_m: np.ndarray, workspace, rng: np.random.Generator
+    state: PlanarState,
+    source: int,
+    goal_xy_m: np.ndarray,
+    workspace: Workspace,
+    rng: np.random.Generator,
+    obstacles: list[int] | None = None,
 ) -> list[np.ndarray]:
     """Waypoints for the block's centre from where it is to ``goal_xy_m`` that keep it clear of the
-    other blocks: first with room for a broadside sweep, then for an end-on one, else straight."""
-    others = state.boxes(exclude=(source,))
+    ``obstacles`` (default: every other block): first with room for a broadside sweep, then for an
+    end-on one, else straight."""
+    keep = obstacles if obstacles is not None else [i for i in range(state.n_objects) if i != source]
+    others = state.boxes(exclude=tuple(i for i in range(state.n_objects) if i not in keep))
     start = state.object_poses[source, :2]
     half_length, half_width = state.half_extents[source]
     # The pusher must get behind the block, so the block's route keeps off the workspace edge.

@@ -11,6 +11,10 @@ os.environ.setdefault("WANDB_SILENT", "true")
 os.environ.setdefault("HYDRA_FULL_ERROR", "1")
 
 import pytest
+import torch
+
+# Tests run small ops: one intra-op thread avoids OpenMP oversubscription on 2-core machines.
+torch.set_num_threads(1)
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 CONF_DIR = REPO_ROOT / "conf"

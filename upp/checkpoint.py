@@ -48,6 +48,12 @@ def load_policy(
     if "upp_config" not in ckpt or "state_dict" not in ckpt:
         raise ValueError(f"{str(path)!r} is not a upp-train checkpoint (no 'upp_config' / 'state_dict')")
     cfg = OmegaConf.create(ckpt["upp_config"])
+    trained = ckpt.get("upp_policy", {})
+    backbone = OmegaConf.select(cfg, "model.encoder.backbone")
+    if backbone is not None and "norm" in backbone and trained.get("backbone_norm"):
+        # Rebuild the trunk with the normalization it was trained with, whether or not the
+        # pretrained file that decided it ("auto") exists on this machine.
+        backbone.norm = trained["backbone_norm"]
     policy = instantiate(cfg.model)
     prefix = "ema.module." if use_ema else "policy."
     state = {k[len(prefix) :]: v for k, v in ckpt["state_dict"].items() if k.startswith(prefix)}

@@ -102,6 +102,7 @@ def export_metadata(policy: Policy, example: Sequence[Tensor]) -> dict[str, Any]
         },
         "n_obs_steps": policy.n_obs_steps,
         "n_action_steps": policy.n_action_steps,
+        "image_shape": list(policy.image_shape) if policy.image_shape is not None else None,
         **policy.describe(),
     }
 
@@ -136,3 +137,72 @@ def check_parity(
     if not err <= atol:
         raise AssertionError(f"exported sampler differs from eager by {err:.3g} > atol {atol:.1g}")
     return err
+
+
+# ----------------------------------------------------------------------------- the upp-export job
+def example_batch(policy: Policy, batch_size: int = 1, seed: int = 0) -> dict[str, Tensor]:
+    """Random but valid inputs for ``policy``'s chunk sampler: uint8 images of its image size,
+    states and object poses inside its normalization ranges, a grouping prompt's goal vector."""
+    from upp.prompt import Prompt
+
+    if policy.image_shape is None and any(k in keys.CAMERAS for k in policy.observation_keys):
+        raise ValueError("the policy does not record its image_shape; cannot build example images")
+    g = torch.Generator().manual_seed(seed)
+    b, t = batch_size, policy.n_obs_steps
+    out: dict[str, Tensor] = {}
+    for k in (*policy.observation_keys, *policy.goal_keys):
+        if k in keys.CAMERAS:
+            out[k] = torch.randint(0, 256, (b, t, 3, *policy.image_shape), generator=g, dtype=torch.uint8)
+        elif k == keys.GOAL_IMAGE:
+            out[k] = torch.randint(0, 256, (b, 3, *policy.image_shape), generator=g, dtype=torch.uint8)
+        elif k == keys.GOAL:
+            h, w = policy.image_shape or (240, 320)
+            goal = Prompt("grouping", (0.3 * w, 0.4 * h), (0.6 * w, 0.5 * h), (w, h)).goal_vector()
+            out[k] = torch.from_numpy(goal).expand(b, -1).clone()
+        else:
+            norm = policy._normalizer(k)  # [center - half_range, center + half_range] is the data range
+            u = 2 * torch.rand((b, t, norm.center.shape[-1]), generator=g) - 1
+            out[k] = norm.center.float() + norm.half_range.float() * u
+    return out
+
+
+def exported_chunk_fn(module: torch.jit.ScriptModule, meta: Mapping[str, Any]):
+    """``batch -> (B, T_pred, 7)`` over an exported sampler, drawing the initial noise itself."""
+    names = [n for n in meta["inputs"] if n != "noise"]
+    horizon = int(meta["output"]["shape"][1])
+
+    def chunk(batch: Mapping[str, Tensor]) -> Tensor:
+        first = batch[names[0]]
+        noise = torch.randn(first.shape[0], horizon, keys.ACTION_DIM, device=first.device)
+        return module(*(batch[n] for n in names), noise)
+
+    return chunk
+
+
+def export_from_config(cfg: Any) -> dict[str, Any]:
+    """``upp-export``: checkpoint -> one TorchScript file (+ parity check against the eager policy).
+
+    The file holds normalization, encoders and the K-step sampler with CFG; its metadata records
+    the inputs, K, the guidance scale and where the weights came from.
+    """
+    from upp.checkpoint import load_policy
+    from upp.fileio import atomic_path
+
+    policy, _ = load_policy(cfg.checkpoint, use_ema=cfg.use_ema)
+    if cfg.get("cfg_scale") is not None:
+        policy.cfg_scale = float(cfg.cfg_scale)
+    if cfg.get("num_inference_steps") is not None:
+        policy.num_inference_steps = int(cfg.num_inference_steps)
+    out = Path(cfg.output) if cfg.get("output") else Path(cfg.checkpoint).with_suffix(".pt")
+    traced_batch = example_batch(policy, batch_size=1, seed=0)
+    noise = torch.randn(1, policy.horizon, keys.ACTION_DIM, generator=torch.Generator().manual_seed(0))
+    with atomic_path(out) as tmp:
+        export_policy(policy, traced_batch, noise, tmp)
+    exported, meta = load_exported(out)
+    # Parity on other inputs and another batch size than the traced ones.
+    check_batch = example_batch(policy, batch_size=2, seed=1)
+    check_noise = torch.randn(2, policy.horizon, keys.ACTION_DIM, generator=torch.Generator().manual_seed(1))
+    err = check_parity(policy, exported, check_batch, check_noise, atol=float(cfg.parity_atol))
+    result = {"path": str(out), "parity_max_abs_err": err, **meta}
+    print(json.dumps({"exported": str(out), "parity_max_abs_err": err, "inputs": meta["inputs"]}, indent=2))
+    return result

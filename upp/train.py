@@ -62,7 +62,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     trainer: L.Trainer = instantiate(
         cfg.trainer, logger=loggers or False, callbacks=callbacks, plugins=[AtomicCheckpointIO()]
     )
-    hparams = run_config(cfg)
+    hparams = {**run_config(cfg), "policy": module.policy.describe()}  # incl. which weights were used
     for logger in trainer.loggers:
         logger.log_hyperparams(hparams)
     log.info("training %s", type(module.policy).__name__)

@@ -90,15 +90,19 @@ def load_for_eval(
     from upp.export import exported_chunk_fn, load_exported
 
     module, meta = load_exported(path, device=device)
+    if not meta.get("image_shape"):
+        raise ValueError(f"{str(path)!r} records no image_shape; re-export it with this version of upp")
+    names = [n for n in meta["inputs"] if n != "noise"]
+    goal_keys = tuple(n for n in names if n in (keys.GOAL, keys.GOAL_IMAGE))
     return LoadedPolicy(
         chunk_fn=exported_chunk_fn(module, meta),
         conditioning=meta["conditioning"],
         n_obs_steps=int(meta["n_obs_steps"]),
         n_action_steps=int(meta["n_action_steps"]),
-        image_hw=tuple(meta["inputs"][keys.IMAGE_TABLE]["shape"][-2:])
-        if keys.IMAGE_TABLE in meta["inputs"]
-        else tuple(meta["image_shape"]),
+        image_hw=tuple(int(v) for v in meta["image_shape"]),
         describe=meta,
+        observation_keys=tuple(n for n in names if n not in goal_keys),
+        goal_keys=goal_keys,
     )
 
 

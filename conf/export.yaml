@@ -1,0 +1,17 @@
+# Root config of `upp-export`: a upp-train checkpoint -> one TorchScript file.
+#   upp-export checkpoint=outputs/runs/train/<run>/checkpoints/last.ckpt [output=policy.pt]
+defaults:
+  - _self_
+  - paths: default
+  - hydra: default
+
+task_name: export
+checkpoint: ???
+# Default: the checkpoint's path with the suffix .pt
+output: null
+use_ema: true
+# Fixed in the exported graph (null: as trained).
+cfg_scale: null
+num_inference_steps: null
+# Max |eager - exported| allowed on a fresh random batch (of another batch size than traced).
+parity_atol: 1.0e-5

@@ -18,7 +18,7 @@ from upp.sim.experts.contact import (
     push_angle,
     torque_per_offset,
 )
-from upp.sim.experts.geometry import Box, cross2
+from upp.sim.experts.geometry import Box, box_gap, cross2
 from upp.sim.experts.pusher import PusherFootprint
 
 FOOT = PusherFootprint.from_gripper(GripperConfig())
@@ -37,9 +37,13 @@ def test_footprint_matches_gripper():
 def test_ee_pose_touches_face_flat(theta, face):
     box = Box(0.3, 0.05, theta, 0.06, 0.015)
     xy, yaw = ee_pose_at(box, Contact(face, 0.004), FOOT)
-    # pads touch the block (gap ~0) without overlapping it, and the EE x axis points into the face
+    # pads touch the block (gap ~0) without overlapping it; on a long side the EE x axis points
+    # into the face (both pads touch), on an end the y axis does (one finger, narrower than the end)
     assert FOOT.clearance(xy, yaw, [box]) == pytest.approx(0.0, abs=1e-6)
-    assert np.array([math.cos(yaw), math.sin(yaw)]) @ face_normal(box, face) == pytest.approx(-1.0)
+    into = yaw + (math.pi / 2 if face in (0, 2) else 0.0)
+    assert np.array([math.cos(into), math.sin(into)]) @ face_normal(box, face) == pytest.approx(-1.0)
+    touching = [p for p in FOOT.pads(xy, yaw) if box_gap(p, box) < 1e-6]
+    assert len(touching) == (1 if face in (0, 2) else 2)
     xy_off, _ = ee_pose_at(box, Contact(face, 0.004), FOOT, standoff_m=0.02)
     assert FOOT.clearance(xy_off, yaw, [box]) == pytest.approx(0.02, abs=1e-6)
 

@@ -43,6 +43,9 @@ from upp.sim.experts.state import PlanarState
 from upp.sim.geometry import yaw_quat
 from upp.sim.spec import TaskSpec
 
+EDGE_BAND_M = 0.06
+"""A block whose centre is this close to the workspace edge is recovered towards the centre."""
+
 
 @dataclass(frozen=True)
 class ExpertConfig:
@@ -231,9 +234,8 @@ class PushingExpert(ABC):
         return self.tracker.xy, self.tracker.yaw, self.cfg.max_speed_m_s
 
     def _recovery_intent(self, state: PlanarState) -> PushIntent | None:
-        """While recovering: push the block ``recovery_push_m`` straight into its reachable face
-        that points most towards the workspace centre (any reachable one that keeps the block
-        inside the workspace, if none points inwards)."""
+        """While recovering: push the block ``recovery_push_m`` straight into the face chosen by
+        :meth:`_plan_recovery`."""
         if self.recovery_from is None:
             return None
         p = state.object_poses[self.source, :2]
@@ -245,28 +247,44 @@ class PushingExpert(ABC):
             return None
         return PushIntent(self.recovery_dir, self.cfg.engage_speed_m_s, self.cfg.recovery_push_m - moved)
 
-    def _start_recovery(self, state: PlanarState) -> None:
+    def _plan_recovery(self, state: PlanarState, intent: PushIntent) -> _Plan | None:
+        """No contact suits the intent (the block is against the workspace edge, or the face
+        behind it is pressed against a neighbour): push it a little, straight into whichever
+        reachable face moves it most along the intent (towards the workspace centre when it is
+        near the edge), then try again."""
         box = state.box(self.source)
-        inward = self.workspace.center - box.center
-        inward = unit(inward) if np.linalg.norm(inward) > 1e-3 else np.array([1.0, 0.0])
-        others = state.boxes(exclude=(self.source,))
-        best, self.recovery_dir = -math.inf, None
+        preferred = intent.direction
+        if not self.workspace.shrunk(EDGE_BAND_M).contains(box.center):
+            inward = self.workspace.center - box.center
+            preferred = unit(inward) if np.linalg.norm(inward) > 1e-3 else preferred
         region = self.workspace.shrunk(0.02)
+        others = state.boxes(exclude=(self.source,))
+        cands: list[tuple[float, Contact]] = []
         for face in range(4):
             push = -face_normal(box, face)
-            pre_xy, yaw = ee_pose_at(box, Contact(face, 0.0), self.footprint, self.cfg.standoff_m)
-            if not self.workspace.contains(pre_xy) or float(push @ inward) <= best:
-                continue
-            if not region.contains(box.center + push * self.cfg.recovery_push_m):
+            contact = Contact(face, 0.0)
+            pre_xy, yaw = ee_pose_at(box, contact, self.footprint, self.cfg.standoff_m)
+            if not self.workspace.contains(pre_xy) or not region.contains(
+                box.center + push * self.cfg.recovery_push_m
+            ):
                 continue
             if (
                 self.footprint.clearance(pre_xy, yaw, others) < self.cfg.pad_clearance_m
                 and not self.may_touch_others()
             ):
                 continue
-            best, self.recovery_dir = float(push @ inward), push
+            cands.append((math.exp(4.0 * float(push @ preferred)), contact))
         self.stats.count("recovery")
         self.recovery_from = box.center
+        while cands:
+            best = max(range(len(cands)), key=lambda k: cands[k][0])
+            contact = cands.pop(best)[1]
+            self.recovery_dir = -face_normal(box, contact.face)
+            plan = self._plan_among(state, self._recovery_intent(state), [(1.0, contact)])
+            if plan is not None:
+                return plan
+        self.recovery_dir = None
+        return None
 
     def _start_retreat(self, state: PlanarState, reason: str) -> None:
         self.stats.count(reason)
@@ -306,9 +324,7 @@ class PushingExpert(ABC):
             if self.plan is None and self.recovery_from is None:
                 # No face suits the push (the block is against the workspace edge or boxed in):
                 # first push it a little towards the middle of the workspace.
-                self._start_recovery(state)
-                recovery = self._recovery_intent(state)
-                self.plan = None if recovery is None else self._plan_contact(state, recovery)
+                self.plan = self._plan_recovery(state, intent)
             if self.plan is None:
                 self.stats.plan_failures += 1
                 return None

@@ -85,21 +85,31 @@ def torque_per_offset(box: Box, face: int, direction: np.ndarray) -> float:
     return cross2(face_tangent(box, face), direction)
 
 
+def contact_half_width(face: int, pusher: PusherFootprint) -> float:
+    """Half the width (m) of the pads' contact on ``face``: both pads side by side on a long side
+    (``half_span_m``); one finger's narrow face on an end (``pad_half_m[0]``), which is narrower
+    than the block, so a push on the end of a block in a stack does not catch its neighbours."""
+    return pusher.pad_half_m[0] if face in END_FACES else pusher.half_span_m
+
+
 def max_offset(box: Box, face: int, pusher: PusherFootprint, edge_margin_m: float = 0.006) -> float:
-    """Largest |offset| (m) keeping the pads' centre line ``edge_margin_m`` inside the face's ends
-    (for a face narrower than the jaw, a small slack around the middle)."""
-    return max(face_half_length(box, face) - edge_margin_m - 0.5 * pusher.half_span_m, 0.004)
+    """Largest |offset| (m) keeping the contact's centre line ``edge_margin_m`` inside the face's
+    ends (for a face about as narrow as the contact, a small slack around the middle)."""
+    return max(face_half_length(box, face) - edge_margin_m - 0.5 * contact_half_width(face, pusher), 0.004)
 
 
 def ee_pose_at(
     box: Box, contact: Contact, pusher: PusherFootprint, standoff_m: float = 0.0
 ) -> tuple[np.ndarray, float]:
-    """EE ``(xy (2,), yaw)`` with the pads' front faces flat on ``contact`` (``standoff_m`` back
-    along the normal). The yaw points EE +x into the face; the jaw is symmetric under a half turn,
-    so callers may add pi to it (see :func:`closest_equivalent_yaw`)."""
+    """EE ``(xy (2,), yaw)`` with the pads flat on ``contact`` (``standoff_m`` back along the
+    normal). On a long side the EE's x axis points into the face (both pads touch); on an end its
+    y axis does (the leading finger touches). The jaw is symmetric under a half turn, so callers
+    may add pi to the yaw (see :func:`closest_equivalent_yaw`)."""
     n = face_normal(box, contact.face)
-    xy = contact_point(box, contact) + n * (pusher.front_m + standoff_m)
-    return xy, math.atan2(-n[1], -n[0])
+    push_yaw = math.atan2(-n[1], -n[0])
+    if contact.face in END_FACES:
+        return contact_point(box, contact) + n * (pusher.half_span_m + standoff_m), push_yaw - math.pi / 2
+    return contact_point(box, contact) + n * (pusher.front_m + standoff_m), push_yaw
 
 
 def closest_equivalent_yaw(yaw_rad: float, reference_rad: float) -> float:

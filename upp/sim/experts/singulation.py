@@ -11,10 +11,14 @@ from __future__ import annotations
 import numpy as np
 
 from upp.sim.experts.base import PushingExpert, PushIntent
+from upp.sim.experts.geometry import box_gap, unit
 from upp.sim.experts.state import PlanarState
 
 CLEAR_MARGIN_M = 0.03
 """Keep pushing until the clearance exceeds r by this much (the env ends the episode at r)."""
+TOUCH_GAP_M = 0.01
+NEIGHBOUR_BEND = 0.0
+"""How much the push bends away from a neighbour within ``TOUCH_GAP_M`` (0 = straight)."""
 
 
 class SingulationExpert(PushingExpert):
@@ -41,4 +45,18 @@ class SingulationExpert(PushingExpert):
         clearance = float(np.min(np.linalg.norm(others - p, axis=1))) if len(others) else np.inf
         shortfall = max(self.clearance_r_m + CLEAR_MARGIN_M - clearance, 0.0)
         speed = float(np.clip(0.03 + 0.5 * shortfall, 0.03, self.cfg.push_speed_m_s))
-        return PushIntent(self.direction, speed, progress_m=shortfall)
+        return PushIntent(self._direction(state), speed, progress_m=shortfall)
+
+    def _direction(self, state: PlanarState) -> np.ndarray:
+        """The prompted direction, bent away from neighbours the block still touches (as an
+        operator steers a block out of a stack rather than dragging its neighbour along)."""
+        src = state.box(self.source)
+        away = np.zeros(2)
+        for j, other in enumerate(state.boxes()):
+            if j != self.source and box_gap(src, other) < TOUCH_GAP_M:
+                offset = src.center - other.center
+                away += offset / max(float(np.linalg.norm(offset)), 1e-6)
+        if not np.any(away):
+            return self.direction
+        lateral = away - (away @ self.direction) * self.direction  # only bend, never reverse
+        return unit(self.direction + NEIGHBOUR_BEND * lateral)

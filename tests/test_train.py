@@ -66,3 +66,19 @@ def test_checkpoint_rebuilds_the_ema_policy(tmp_path: Path):
     raw, _ = load_policy(ckpt, use_ema=False)
     differs = any(not torch.equal(v, raw.state_dict()[k]) for k, v in policy.state_dict().items())
     assert differs, "EMA weights should differ from the raw weights after training"
+
+
+def test_progress_lines_for_batch_jobs(tmp_path: Path, caplog):
+    cfg = compose_config(
+        "train",
+        [*TINY, "logger=csv", "trainer.max_steps=4", "callbacks.progress_log.every_n_steps=2"],
+        output_dir=tmp_path,
+    )
+    with caplog.at_level("INFO", logger="upp.progress"):
+        train(cfg)
+    lines = [r.getMessage() for r in caplog.records if r.name == "upp.progress"]
+    assert any(
+        line.startswith("step 2/4  train/loss") and "samples/s" in line and "eta" in line for line in lines
+    )
+    assert any(line.startswith("step 4/4") for line in lines)
+    assert any("val/loss" in line for line in lines)

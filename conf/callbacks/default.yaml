@@ -10,3 +10,6 @@ model_checkpoint:
 lr_monitor:
   _target_: lightning.pytorch.callbacks.LearningRateMonitor
   logging_interval: step
+progress_log:
+  _target_: upp.progress.ProgressLog
+  every_n_steps: 100

@@ -1,0 +1,38 @@
+# Root config of `upp-collect`: scripted-expert demonstrations -> a LeRobot v3 dataset.
+#   upp-collect                          the `small` preset (quick start, a few minutes)
+#   upp-collect collect=paper workers=2  the paper's 200 / 200 / 150 episodes
+#   upp-collect collect=paper env.prompt.kind=vlm name=paper_vlm
+# Running the same command again resumes the dataset (finished episodes kept, none duplicated).
+defaults:
+  - _self_
+  - paths: default
+  - env: default
+  - collect: small
+  - hydra: default
+
+task_name: collect
+# Dataset name and folder (absolute: under the launch directory, not Hydra's run folder).
+name: ${collect.name}
+output_dir: ${paths.data_dir}/${name}
+# Worker processes running env + expert (0: in this process); the parent writes the dataset.
+workers: 2
+# First scene seed of each skill's training seed stream (the "train" split of the scene samplers).
+seed_offset: 0
+# Give up a skill after max_attempts_factor x its missing episodes (failed episodes are rejected).
+max_attempts_factor: 3
+progress: true
+robot_type: upp_sim_omy
+
+expert:
+  _target_: upp.sim.experts.ExpertConfig
+  max_speed_m_s: 0.10      # operator-like EE speed bound
+  max_accel_m_s2: 0.40
+  push_speed_m_s: 0.07
+  contact_jitter_m: 0.008  # varied contact points
+  path_jitter: 0.25        # either way round an obstacle when about equally short
+
+video:
+  _target_: upp.data.video.VideoOptions
+  codec: libsvtav1   # LeRobot's default; h264 is faster to encode
+  crf: 30
+  gop: 2

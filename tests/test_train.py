@@ -71,7 +71,13 @@ def test_checkpoint_rebuilds_the_ema_policy(tmp_path: Path):
 def test_progress_lines_for_batch_jobs(tmp_path: Path, caplog):
     cfg = compose_config(
         "train",
-        [*TINY, "logger=csv", "trainer.max_steps=4", "callbacks.progress_log.every_n_steps=2"],
+        [
+            *TINY,
+            "logger=csv",
+            "data.train_size=32",
+            "trainer.max_steps=4",
+            "callbacks.progress_log.every_n_steps=2",
+        ],
         output_dir=tmp_path,
     )
     with caplog.at_level("INFO", logger="upp.progress"):

@@ -1,0 +1,164 @@
+"""Benchmark the scripted experts and the demonstration collection; prints JSON.
+
+Experts: success rate (with a 95% Wilson interval), mean episode length and motion figures per
+skill over ``--scenes`` seeded scenes of each skill's training distribution (physics only, no
+rendering). Collection: episodes per minute of ``upp.data.collect.collect`` (rendering, encoding,
+writing) on a small run, and the disk size and time of the paper-size dataset extrapolated from it.
+
+    python scripts/bench_experts.py                      # 200 scenes per skill, 2 workers
+    python scripts/bench_experts.py --scenes 20 --collect-episodes 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import json
+import math
+import multiprocessing as mp
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+PAPER_EPISODES = {"displacement": 200, "grouping": 200, "singulation": 150}
+SCENES = {
+    "displacement": "train/displacement",
+    "grouping": "train/grouping",
+    "singulation": "train/singulation",
+}
+
+_ENVS: dict = {}
+
+
+def _episode(task: str, seed: int) -> dict:
+    from upp.sim.config import EnvConfig
+    from upp.sim.env import PushEnv
+    from upp.sim.experts.rollout import run_expert_episode
+
+    if task not in _ENVS:
+        _ENVS[task] = PushEnv(EnvConfig(scene=SCENES[task]))
+    ep = run_expert_episode(_ENVS[task], seed, record=False)
+    return {
+        "seed": seed,
+        "success": ep.success,
+        "failure": ep.failure,
+        "length": ep.length,
+        "others_moved_m": ep.others_moved_m,
+        "path_length_m": ep.path_length_m,
+        "max_speed_m_s": ep.max_speed_m_s,
+        "replans": sum(ep.stats.replans.values()),
+    }
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95% Wilson score interval of a success rate k / n."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def bench_experts(scenes: int, workers: int, fps: float = 10.0) -> dict:
+    jobs = [(task, seed) for task in SCENES for seed in range(scenes)]
+    ctx = mp.get_context("spawn")
+    t0 = time.perf_counter()
+    with cf.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+        results = list(pool.map(_episode, *zip(*jobs, strict=True), chunksize=4))
+    wall = time.perf_counter() - t0
+    out: dict = {}
+    for task in SCENES:
+        rs = [r for (t, _), r in zip(jobs, results, strict=True) if t == task]
+        ok = [r for r in rs if r["success"]]
+        k, n = len(ok), len(rs)
+        lo, hi = wilson(k, n)
+        mean = lambda xs: float(sum(xs) / len(xs)) if xs else float("nan")  # noqa: E731
+        out[task] = {
+            "scenes": n,
+            "success_rate": k / n,
+            "success_ci95": [round(lo, 3), round(hi, 3)],
+            "mean_length_ticks_successful": mean([r["length"] for r in ok]),
+            "mean_length_s_successful": mean([r["length"] / fps for r in ok]),
+            "mean_length_ticks_all": mean([r["length"] for r in rs]),
+            "others_moved_over_1cm_rate": mean([float(r["others_moved_m"] > 0.01) for r in ok]),
+            "mean_path_length_m": mean([r["path_length_m"] for r in ok]),
+            "max_ee_speed_m_s": max((r["max_speed_m_s"] for r in rs), default=float("nan")),
+            "mean_replans": mean([r["replans"] for r in ok]),
+            "failed_seeds": [r["seed"] for r in rs if not r["success"]],
+        }
+    out["wall_time_s"] = wall
+    return out
+
+
+def bench_collection(episodes: int, workers: int, codec: str) -> dict:
+    sys.path.insert(0, str(REPO))
+    from tests.hydra_utils import compose_config
+    from upp.data.collect import collect
+
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp) / "ds"
+        overrides = [
+            f"output_dir={root}",
+            "collect=tiny",
+            f"workers={workers}",
+            f"video.codec={codec}",
+            "progress=false",
+            *(f"collect.episodes.{t}={episodes}" for t in SCENES),
+        ]
+        summary = collect(compose_config("collect", overrides, output_dir=Path(tmp) / "run"))
+    kept = sum(summary["kept"].values())
+    return {
+        "episodes": kept,
+        "frames": summary["frames"],
+        "workers": workers,
+        "codec": codec,
+        "wall_time_s": summary["wall_time_s"],
+        "episodes_per_min": summary["episodes_per_min"],
+        "rejected": summary["rejected"],
+        "size_mb": summary["size_mb"],
+        "mb_per_episode": summary["size_mb"] / max(kept, 1),
+    }
+
+
+def paper_estimate(experts: dict, collection: dict) -> dict:
+    """Size and time of the paper-size dataset, extrapolated per frame from the collection run,
+    with each skill's mean successful episode length from the expert benchmark."""
+    frames = sum(n * experts[t]["mean_length_ticks_successful"] for t, n in PAPER_EPISODES.items())
+    per_frame_mb = collection["size_mb"] / collection["frames"]
+    per_frame_s = collection["wall_time_s"] / collection["frames"]  # rejected attempts included
+    return {
+        "episodes": sum(PAPER_EPISODES.values()),
+        "frames": round(frames),
+        "size_mb": per_frame_mb * frames,
+        "time_min": per_frame_s * frames / 60.0,
+        "note": f"extrapolated per frame from a {collection['episodes']}-episode collection run "
+        f"({collection['workers']} workers, {collection['codec']})",
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenes", type=int, default=200, help="seeded training scenes per skill")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument(
+        "--collect-episodes",
+        type=int,
+        default=5,
+        help="episodes per skill for the collection timing (0: skip)",
+    )
+    ap.add_argument("--codec", default="libsvtav1", choices=["libsvtav1", "h264"])
+    args = ap.parse_args()
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    report = {"experts": bench_experts(args.scenes, args.workers)}
+    if args.collect_episodes > 0:
+        report["collection"] = bench_collection(args.collect_episodes, args.workers, args.codec)
+        report["paper_dataset_estimate"] = paper_estimate(report["experts"], report["collection"])
+    print(json.dumps(report, indent=2))
+
+
+if __name__ == "__main__":
+    main()

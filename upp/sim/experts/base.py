@@ -30,6 +30,7 @@ from upp.sim.experts.contact import (
     END_FACES,
     Contact,
     closest_equivalent_yaw,
+    contact_half_width,
     ee_pose_at,
     face_normal,
     max_offset,
@@ -69,7 +70,7 @@ class ExpertConfig:
     """How far ahead of the contact the EE target runs while pushing."""
     side_max_angle_rad: float = math.radians(55.0)
     end_max_angle_rad: float = math.radians(30.0)
-    fallback_side_max_angle_rad: float = math.radians(85.0)
+    fallback_side_max_angle_rad: float = math.radians(100.0)
     fallback_end_max_angle_rad: float = math.radians(55.0)
     """When no face suits the push (the right one is blocked or out of reach), accept worse ones:
     pushing a side far off-centre turns the block until a better face comes round."""
@@ -84,6 +85,9 @@ class ExpertConfig:
     path_jitter: float = 0.25
     """Relative random cost per path corner (either way round an obstacle when about equal)."""
     rotation_gain_m_per_rad: float = 0.05
+    lever_deadband: float = 0.8
+    """Share of the contact's half width added to the lever arm (a flat contact resists turning)."""
+    lever_ramp_rad: float = 0.1
     max_rotation_offset_m: float = 0.035
     contact_lost_m: float = 0.04
     stall_ticks: int = 30
@@ -247,26 +251,38 @@ class PushingExpert(ABC):
             return None
         return PushIntent(self.recovery_dir, self.cfg.engage_speed_m_s, self.cfg.recovery_push_m - moved)
 
+    def _pre_contact(self, box: Box, contact: Contact) -> tuple[np.ndarray, float] | None:
+        """EE pose before moving onto ``contact``: ``standoff_m`` back from the face, or closer
+        where the workspace edge leaves less room; None when even the contact is out of reach."""
+        for standoff in (self.cfg.standoff_m, 0.6 * self.cfg.standoff_m, 0.3 * self.cfg.standoff_m):
+            pre_xy, yaw = ee_pose_at(box, contact, self.footprint, standoff)
+            if self.workspace.contains(pre_xy):
+                return pre_xy, yaw
+        return None
+
     def _plan_recovery(self, state: PlanarState, intent: PushIntent) -> _Plan | None:
         """No contact suits the intent (the block is against the workspace edge, or the face
         behind it is pressed against a neighbour): push it a little, straight into whichever
         reachable face moves it most along the intent (towards the workspace centre when it is
         near the edge), then try again."""
         box = state.box(self.source)
-        preferred = intent.direction
-        if not self.workspace.shrunk(EDGE_BAND_M).contains(box.center):
-            inward = self.workspace.center - box.center
-            preferred = unit(inward) if np.linalg.norm(inward) > 1e-3 else preferred
+        inward = self.workspace.center - box.center
+        inward = unit(inward) if np.linalg.norm(inward) > 1e-3 else intent.direction
+        near_edge = not self.workspace.shrunk(EDGE_BAND_M).contains(box.center)
+        preferred = inward if near_edge else intent.direction
         region = self.workspace.shrunk(0.02)
         others = state.boxes(exclude=(self.source,))
         cands: list[tuple[float, Contact]] = []
         for face in range(4):
             push = -face_normal(box, face)
             contact = Contact(face, 0.0)
-            pre_xy, yaw = ee_pose_at(box, contact, self.footprint, self.cfg.standoff_m)
-            if not self.workspace.contains(pre_xy) or not region.contains(
-                box.center + push * self.cfg.recovery_push_m
-            ):
+            pre = self._pre_contact(box, contact)
+            after = box.center + push * self.cfg.recovery_push_m
+            if pre is None:
+                continue
+            pre_xy, yaw = pre
+            outward = near_edge and float(push @ inward) < -0.2
+            if outward or not (region.contains(after) or float(push @ inward) > 0.3):
                 continue
             if (
                 self.footprint.clearance(pre_xy, yaw, others) < self.cfg.pad_clearance_m
@@ -351,7 +367,11 @@ class PushingExpert(ABC):
             turn = math.atan2(cross2(push, intent.direction), float(push @ intent.direction))
         else:
             turn = intent.rotation_rad
-        lever = self.cfg.rotation_gain_m_per_rad * turn
+        # A flat contact turns the block only once the push line leaves the contact patch: offset
+        # by a share of the patch's half width first (ramped in over ``lever_ramp_rad``).
+        patch = self.cfg.lever_deadband * contact_half_width(face, self.footprint)
+        ramp = min(abs(turn) / self.cfg.lever_ramp_rad, 1.0)
+        lever = math.copysign(patch * ramp, turn) + self.cfg.rotation_gain_m_per_rad * turn
         lim = min(max_offset(box, face, self.footprint), self.cfg.max_rotation_offset_m)
         return float(np.clip(lever, -lim, lim))
 
@@ -381,10 +401,11 @@ class PushingExpert(ABC):
             for _ in range(3):
                 s = float(np.clip(base + self.rng.normal(0.0, self.cfg.contact_jitter_m), -lim, lim))
                 contact = Contact(face, s)
-                pre_xy, yaw = ee_pose_at(box, contact, self.footprint, self.cfg.standoff_m)
-                at_xy, _ = ee_pose_at(box, contact, self.footprint)
-                if not self.workspace.contains(pre_xy):
+                pre = self._pre_contact(box, contact)
+                if pre is None:
                     continue
+                pre_xy, yaw = pre
+                at_xy, _ = ee_pose_at(box, contact, self.footprint)
                 touches = (
                     self.footprint.clearance(pre_xy, yaw, others) < self.cfg.pad_clearance_m
                     or self.footprint.clearance(at_xy, yaw, others) < self.cfg.pad_clearance_m
@@ -416,7 +437,10 @@ class PushingExpert(ABC):
             w = np.array([c[0] for c in cands])
             k = int(self.rng.choice(len(cands), p=w / w.sum()))
             _, contact = cands.pop(k)
-            pre_xy, contact_yaw = ee_pose_at(box, contact, self.footprint, self.cfg.standoff_m)
+            pre = self._pre_contact(box, contact)
+            if pre is None:
+                continue
+            pre_xy, contact_yaw = pre
             path = self._transit_path(pre_xy, all_boxes)
             if path is None:
                 continue
@@ -452,6 +476,9 @@ class PushingExpert(ABC):
         limit = self.cfg.replan_end_angle_rad if face in END_FACES else self.cfg.replan_angle_rad
         if push_angle(box, face, intent.direction) > max(limit, self.plan.angle_rad + 0.17):
             self._start_retreat(state, "face_turned")
+            return None
+        if intent.sides_only and face in END_FACES:
+            self._start_retreat(state, "needs_side")
             return None
         contact = Contact(face, self._offset_for(box, face, intent))
         self.plan.contact = contact

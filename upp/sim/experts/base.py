@@ -183,6 +183,11 @@ class PushingExpert(ABC):
         """Whether the pads may touch other blocks at the contact (singulation in a cluster)."""
         return False
 
+    def alternative_intent(self, state: PlanarState) -> PushIntent | None:
+        """Another way to make progress when no contact suits :meth:`intent` (tried before the
+        generic recovery); the skill may switch to it for the following ticks."""
+        return None
+
     @abstractmethod
     def on_reset(self, state: PlanarState) -> None:
         """Per-episode choices of the skill (e.g. which side of the target to group on)."""
@@ -337,6 +342,10 @@ class PushingExpert(ABC):
                 self.plan = None
         if self.plan is None:
             self.plan = self._plan_contact(state, intent)
+            if self.plan is None and self.recovery_from is None:
+                alternative = self.alternative_intent(state)
+                if alternative is not None:
+                    self.plan = self._plan_contact(state, alternative)
             if self.plan is None and self.recovery_from is None:
                 # No face suits the push (the block is against the workspace edge or boxed in):
                 # first push it a little towards the middle of the workspace.

@@ -132,6 +132,7 @@ class _Plan:
     yaw_rad: float
     source_pose: np.ndarray  # (3,) block pose when planned
     angle_rad: float  # push angle when planned
+    offset_bias_m: float = 0.0  # kept shift of the contact from the intent's offset
 
 
 @dataclass
@@ -280,28 +281,33 @@ class PushingExpert(ABC):
         cands: list[tuple[float, Contact]] = []
         for face in range(4):
             push = -face_normal(box, face)
-            contact = Contact(face, 0.0)
-            pre = self._pre_contact(box, contact)
             after = box.center + push * self.cfg.recovery_push_m
-            if pre is None:
-                continue
-            pre_xy, yaw = pre
             outward = near_edge and float(push @ inward) < -0.2
             if outward or not (region.contains(after) or float(push @ inward) > 0.3):
                 continue
-            if (
-                self.footprint.clearance(pre_xy, yaw, others) < self.cfg.pad_clearance_m
-                and not self.may_touch_others()
-            ):
-                continue
-            cands.append((math.exp(4.0 * float(push @ preferred)), contact))
+            lim = max_offset(box, face, self.footprint)
+            for offset in (0.0, -0.5 * lim, 0.5 * lim, -lim, lim):  # the middle first
+                contact = Contact(face, offset)
+                pre = self._pre_contact(box, contact)
+                if pre is None:
+                    continue
+                pre_xy, yaw = pre
+                at_xy, _ = ee_pose_at(box, contact, self.footprint)
+                if (
+                    self.footprint.clearance(pre_xy, yaw, others) < self.cfg.pad_clearance_m
+                    or self.footprint.clearance(at_xy, yaw, others) < self.cfg.pad_clearance_m
+                ):
+                    continue
+                cands.append(
+                    (math.exp(4.0 * float(push @ preferred)) * (1.0 - 0.1 * abs(offset) / lim), contact)
+                )
         self.stats.count("recovery")
         self.recovery_from = box.center
         while cands:
             best = max(range(len(cands)), key=lambda k: cands[k][0])
             contact = cands.pop(best)[1]
             self.recovery_dir = -face_normal(box, contact.face)
-            plan = self._plan_among(state, self._recovery_intent(state), [(1.0, contact)])
+            plan = self._plan_among(state, self._recovery_intent(state), [(1.0, contact)], keep_offset=True)
             if plan is not None:
                 return plan
         self.recovery_dir = None
@@ -391,9 +397,16 @@ class PushingExpert(ABC):
         return yaw
 
     def _candidate_contacts(
-        self, state: PlanarState, intent: PushIntent, side_max_rad: float, end_max_rad: float
+        self,
+        state: PlanarState,
+        intent: PushIntent,
+        side_max_rad: float,
+        end_max_rad: float,
+        spread: bool = False,
     ) -> list[tuple[float, Contact]]:
-        """Reachable contacts whose push angle is within the limits, with sampling weights."""
+        """Reachable contacts whose push angle is within the limits, with sampling weights: around
+        the offset the intent asks for, or (``spread``) anywhere along the face, for when that
+        part of the face is pressed against a neighbour or out of reach."""
         box = state.box(self.source)
         others = state.boxes(exclude=(self.source,))
         cands: list[tuple[float, Contact]] = []
@@ -407,8 +420,11 @@ class PushingExpert(ABC):
                 weight *= 0.2
             base = self._offset_for(box, face, intent)
             lim = max_offset(box, face, self.footprint)
-            for _ in range(3):
-                s = float(np.clip(base + self.rng.normal(0.0, self.cfg.contact_jitter_m), -lim, lim))
+            if spread:
+                offsets = np.linspace(-lim, lim, 5)
+            else:
+                offsets = np.clip(base + self.rng.normal(0.0, self.cfg.contact_jitter_m, 3), -lim, lim)
+            for s in offsets.tolist():
                 contact = Contact(face, s)
                 pre = self._pre_contact(box, contact)
                 if pre is None:
@@ -434,11 +450,19 @@ class PushingExpert(ABC):
             plan = self._plan_among(state, intent, self._candidate_contacts(state, intent, side_max, end_max))
             if plan is not None:
                 return plan
-        return None
+        side_max, end_max = tiers[-1]
+        spread = self._candidate_contacts(state, intent, side_max, end_max, spread=True)
+        return self._plan_among(state, intent, spread, keep_offset=True)
 
     def _plan_among(
-        self, state: PlanarState, intent: PushIntent, cands: list[tuple[float, Contact]]
+        self,
+        state: PlanarState,
+        intent: PushIntent,
+        cands: list[tuple[float, Contact]],
+        keep_offset: bool = False,
     ) -> _Plan | None:
+        """Sample a contact by weight and plan the way there; ``keep_offset`` keeps the contact's
+        shift from the intent's offset while pushing (a spot chosen because it is reachable)."""
         assert self.tracker is not None
         box = state.box(self.source)
         all_boxes = state.boxes()
@@ -455,8 +479,14 @@ class PushingExpert(ABC):
                 continue
             self.avoid_faces = set()
             angle = push_angle(box, contact.face, intent.direction)
+            bias = contact.offset_m - self._offset_for(box, contact.face, intent) if keep_offset else 0.0
             return _Plan(
-                contact, list(path), self._yaw_for(contact_yaw), np.array([box.x, box.y, box.theta]), angle
+                contact,
+                list(path),
+                self._yaw_for(contact_yaw),
+                np.array([box.x, box.y, box.theta]),
+                angle,
+                bias,
             )
         return None
 
@@ -489,7 +519,9 @@ class PushingExpert(ABC):
         if intent.sides_only and face in END_FACES:
             self._start_retreat(state, "needs_side")
             return None
-        contact = Contact(face, self._offset_for(box, face, intent))
+        lim = max_offset(box, face, self.footprint)
+        offset = float(np.clip(self._offset_for(box, face, intent) + self.plan.offset_bias_m, -lim, lim))
+        contact = Contact(face, offset)
         self.plan.contact = contact
         at_xy, contact_yaw = ee_pose_at(box, contact, self.footprint)
         if np.linalg.norm(state.ee_xy_m - at_xy) > self.cfg.contact_lost_m + self.cfg.standoff_m:

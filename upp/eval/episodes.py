@@ -82,13 +82,19 @@ class EvalEnv(gym.Wrapper):
         self._finger_px: list[np.ndarray] = []  # (2, 2) left/right fingertip pixels per tick
         self._done = False
         self._ticks = 0
+        self._last: dict[str, np.ndarray] = {}
+        self._last_info: dict[str, Any] = {}
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         from upp.sim.scenes import scene_sampler
 
         spec = self.next_episode
         if spec is None:
-            raise RuntimeError("EvalEnv.reset needs next_episode to be set to an EpisodeSpec")
+            # Nothing left for this slot: it idles (holding its final state) until the others end.
+            if not self._last:
+                raise RuntimeError("EvalEnv.reset needs next_episode to be set to an EpisodeSpec")
+            self._done, self.last_record = True, None
+            return self._last, self._public(self._last_info)
         scene = scene_sampler(spec.setting, split="eval").sample(spec.seed)
         obs, info = self.env.reset(seed=spec.seed, options={"scene": scene, "prompt_kind": spec.prompt_kind})
         self._episode, self._done, self._ticks, self.last_record = spec, False, 0, None
@@ -110,7 +116,8 @@ class EvalEnv(gym.Wrapper):
             self._video = EpisodeVideoWriter(self.video_dir / name, fps=self.env.unwrapped.config.control_hz)
             self._finger_px = []
             self._add_frame(obs)
-        return self._augment(obs, info), info
+        self._last, self._last_info = self._augment(obs, info), info
+        return self._last, self._public(info)
 
     def _augment(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> dict[str, np.ndarray]:
         """The env's observation plus the goal and the true object poses (for low-dim policies)."""
@@ -139,16 +146,25 @@ class EvalEnv(gym.Wrapper):
         return None
 
     def step(self, action: np.ndarray):
+        if self._done:
+            # An idle slot (its episode ended, nothing left to run) while other slots go on: the
+            # PushEnv refuses steps after an episode ends, so hold the final observation.
+            return self._last, 0.0, False, False, self._public(self._last_info)
         obs, reward, terminated, truncated, info = self.env.step(action)
-        if self._done:  # an idle slot being held in place; nothing to record
-            return self._augment(obs, info), reward, terminated, truncated, info
         self._ticks += 1
         if self._video is not None:
             self._add_frame(obs)
         if terminated or truncated:
             self._done = True
             self.last_record = self._record(info, truncated)
-        return self._augment(obs, info), reward, terminated, truncated, info
+        self._last, self._last_info = self._augment(obs, info), info
+        return self._last, reward, terminated, truncated, self._public(info)
+
+    @staticmethod
+    def _public(info: dict[str, Any]) -> dict[str, Any]:
+        # Vector envs stack infos across slots, which fails for per-object arrays of different
+        # sizes; the full info stays here, the runner reads ``last_record``.
+        return {"success": bool(info.get("success", False))}
 
     def _record(self, info: dict[str, Any], truncated: bool) -> dict[str, Any]:
         assert self._episode is not None

@@ -53,33 +53,28 @@ def run_episodes(
     records: list[dict[str, Any] | None] = [None] * len(episodes)
     bar = tqdm(total=len(episodes), desc="rollouts", unit="ep", disable=not progress)
 
-    def start(slots: list[int]) -> dict[str, np.ndarray] | None:
-        if not slots:
-            return None
-        assigned = []
+    def start(slots: list[int]) -> dict[str, np.ndarray]:
+        """Reset ``slots``: each takes the next pending episode, or idles when none is left."""
+        current = list(envs.get_attr("next_episode"))
         for s in slots:
             if pending:
-                running[s], spec = pending.pop(0)
-                assigned.append((s, spec))
+                running[s], current[s] = pending.pop(0)
             else:
-                running[s] = None
-        if not assigned:
-            return None
-        current = envs.get_attr("next_episode")
-        for s, spec in assigned:
-            current = list(current)
-            current[s] = spec
-        envs.set_attr("next_episode", list(current))
+                running[s], current[s] = None, None
+        envs.set_attr("next_episode", current)
         mask = np.zeros(n, dtype=bool)
-        mask[[s for s, _ in assigned]] = True
+        mask[slots] = True
         obs, _ = envs.reset(options={"reset_mask": mask})
-        for s, _ in assigned:
-            agent.reset(s, {k: obs[k][s] for k in goal_keys})
+        for s in slots:
+            if running[s] is not None:
+                agent.reset(s, {k: obs[k][s] for k in goal_keys})
         return obs
 
-    obs = start(list(range(n)))
-    if obs is None:
+    if not pending:
         return []
+    if len(pending) < n:
+        raise ValueError(f"{len(pending)} episodes for {n} env slots: use at most one slot per episode")
+    obs = start(list(range(n)))
     while any(r is not None for r in running):
         active = np.array([r is not None for r in running])
         actions = agent.act(obs, active)
@@ -92,9 +87,7 @@ def run_episodes(
             for s in done:
                 records[running[s]] = last[s]
                 bar.update(1)
-            new_obs = start(done)
-            if new_obs is not None:
-                obs = new_obs
+            obs = start(done)
     bar.close()
     missing = [i for i, r in enumerate(records) if r is None]
     if missing:

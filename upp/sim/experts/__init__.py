@@ -8,9 +8,16 @@ re-planning when the block slips or turns. See ``base`` for the shared push mach
 Public API::
 
     make_expert(task, env_config, config=ExpertConfig(), rng=None) -> PushingExpert
-    expert.reset(state: PlanarState, task: TaskSpec); expert.act(state) -> (7,) EE pose action
+    expert.reset(state: PlanarState, task: TaskSpec)      # the task resolved from the prompt
+    expert.act(state: PlanarState) -> (7,) [x, y, z, qw, qx, qy, qz]   # once per 10 Hz tick
+    expert.stats                                          # re-plans by reason (diagnostics)
+
+    upp.sim.experts.rollout:
     run_expert_episode(env, seed, *, scene=None, config=None, record=True) -> ExpertEpisode
-    planar_state(env, state_obs, info) -> PlanarState;  env_state_vector(poses) -> (24,)
+        observation before each action, as LeRobot records; frames keyed by upp.keys
+    planar_state(env, ee_pose (7,), object_poses (N, 3)) -> PlanarState
+    expert_rng(scene_seed, task) -> np.random.Generator  # the expert's own seeded stream
+    env_state_vector(object_poses (N, 3)) -> (MAX_OBJECTS * 4,) float32
 """
 
 from __future__ import annotations
@@ -19,7 +26,8 @@ import numpy as np
 
 from upp.prompt import TASKS
 from upp.sim.config import EnvConfig
-from upp.sim.experts.base import ExpertConfig, PushingExpert, PushIntent
+from upp.sim.experts.base import PushingExpert
+from upp.sim.experts.config import ExpertConfig, PushIntent
 from upp.sim.experts.displacement import DisplacementExpert
 from upp.sim.experts.grouping import GroupingExpert
 from upp.sim.experts.planner import Workspace

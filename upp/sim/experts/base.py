@@ -1,18 +1,23 @@
 """The closed-loop pushing expert shared by the three skills.
 
 A skill only says, each tick, how it wants the prompted block to move (:class:`PushIntent`: a
-direction, an optional rotation, a speed). The shared machine turns that into smooth EE poses the
-way a careful operator would:
+direction, an optional turn, a speed). The shared machine turns that into smooth EE poses the way
+a careful operator would:
 
-``approach``  pick a contact face and point that suit the intent (seeded random among the sensible
-              ones, so demonstrations are multimodal), then travel there around every block
-              (the EE rides below their tops) along a visibility-graph path;
-``push``      keep the pads flat on the face and push along the intent, sliding the contact along
-              the face every tick so the push line runs through the block's centre (plus a lever arm
-              when the skill wants the block turned);
-``retreat``   back off the face and re-plan when the block has turned so the face no longer suits
-              the intent, the contact was lost, the pads came close to another block, or progress
-              stalled.
+``approach``  pick a contact that suits the intent (a face whose inward normal is close to the
+              direction, and a point on it), seeded-random among the sensible ones so that
+              demonstrations are multimodal; then travel there around every block (the EE rides
+              below their tops) along a visibility-graph path;
+``push``      keep the pads flat on the face and push straight into it; the contact's offset
+              from the face's middle is a lever arm that turns the block, either to steer it
+              (its face square to the direction, so it travels along it) or by the turn the
+              skill asks for;
+``retreat``   back off and re-plan when the face no longer suits the intent, the contact was
+              lost, the pads came close to another block, or progress stalled or reversed.
+
+When no contact suits the intent (a neighbour presses on the face, the workspace edge leaves no
+room behind the block), the skill may offer an alternative, and otherwise the block is pushed a
+few centimetres the most useful reachable way (towards the workspace centre near its edge).
 
 All motion goes through :class:`~upp.sim.experts.motion.SmoothTracker` (bounded speed and
 acceleration), and the action is the 7-D EE pose of DESIGN.md at a fixed height, yaw only.
@@ -26,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from upp.sim.experts.config import ExpertConfig, PushIntent
 from upp.sim.experts.contact import (
     END_FACES,
     Contact,
@@ -46,83 +52,6 @@ from upp.sim.spec import TaskSpec
 
 EDGE_BAND_M = 0.06
 """A block whose centre is this close to the workspace edge is recovered towards the centre."""
-
-
-@dataclass(frozen=True)
-class ExpertConfig:
-    """Tunable behaviour of the experts (SI units). Defaults give ~10 cm/s operator-like motion."""
-
-    max_speed_m_s: float = 0.10
-    max_accel_m_s2: float = 0.40
-    max_yaw_rate_rad_s: float = 1.2
-    max_yaw_accel_rad_s2: float = 4.0
-    push_speed_m_s: float = 0.07
-    engage_speed_m_s: float = 0.05
-    standoff_m: float = 0.025
-    """Pre-contact distance between the pads and the face before moving in."""
-    transit_margin_m: float = 0.008
-    """Extra clearance beyond the footprint's circle when travelling around blocks."""
-    min_transit_clearance_m: float = 0.016
-    """The transit clearance may shrink to this (EE point to block) near a cramped contact."""
-    pad_clearance_m: float = 0.004
-    """Smallest gap between the pads and a block that is not being pushed."""
-    push_lead_m: float = 0.015
-    """How far ahead of the contact the EE target runs while pushing."""
-    side_max_angle_rad: float = math.radians(55.0)
-    end_max_angle_rad: float = math.radians(30.0)
-    fallback_side_max_angle_rad: float = math.radians(100.0)
-    fallback_end_max_angle_rad: float = math.radians(55.0)
-    """When no face suits the push (the right one is blocked or out of reach), accept worse ones:
-    pushing a side far off-centre turns the block until a better face comes round."""
-    replan_angle_rad: float = math.radians(65.0)
-    replan_end_angle_rad: float = math.radians(40.0)
-    """Re-plan when the face has turned this far from the push (or 10 deg past its planned angle);
-    an end face cannot steer the block, so it is given up sooner."""
-    end_face_weight: float = 0.3
-    """Preference of an end face relative to a long side (broadside pushes are steadier)."""
-    contact_jitter_m: float = 0.008
-    """Std of the random shift of the first contact point along the face (varied contacts)."""
-    path_jitter: float = 0.25
-    """Relative random cost per path corner (either way round an obstacle when about equal)."""
-    rotation_gain_m_per_rad: float = 0.05
-    lever_deadband: float = 0.8
-    """Share of the contact's half width added to the lever arm (a flat contact resists turning)."""
-    lever_ramp_rad: float = 0.1
-    max_rotation_offset_m: float = 0.035
-    contact_lost_m: float = 0.04
-    stall_ticks: int = 30
-    stall_progress_m: float = 0.004
-    diverge_m: float = 0.015
-    """Give up a push once the skill's error has grown this much above its best (overshoot)."""
-    retreat_m: float = 0.03
-    recovery_push_m: float = 0.04
-    """When no contact suits the intent, push the block this far towards the workspace centre."""
-    waypoint_switch_m: float = 0.012
-    yaw_range_rad: float = math.radians(115.0)
-    """Keep the wrist within this of its start yaw (a human operator does not spin the wrist)."""
-
-    def __post_init__(self) -> None:
-        for name, value in self.__dict__.items():
-            if isinstance(value, int | float) and not (math.isfinite(value) and value > 0):
-                raise ValueError(f"ExpertConfig.{name} must be a positive number, got {value!r}")
-
-
-@dataclass(frozen=True)
-class PushIntent:
-    """What a skill wants from the block this tick.
-
-    ``direction``: unit (2,) world direction the block's centre should move; ``rotation_rad``: the
-    signed turn still wanted, or None when the orientation is free (the block is then steered so
-    that it travels along ``direction``); ``speed_m_s``: pushing speed; ``progress_m``: a
-    scalar error that should fall while pushing (stall detection); ``sides_only``: push only on
-    the long sides (the block then travels broadside, its long axis across the direction).
-    """
-
-    direction: np.ndarray
-    speed_m_s: float
-    progress_m: float
-    rotation_rad: float | None = None
-    sides_only: bool = False
 
 
 @dataclass

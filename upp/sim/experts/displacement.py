@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from upp.sim.experts.base import PushingExpert, PushIntent
+from upp.sim.experts.base import PushingExpert
+from upp.sim.experts.config import PushIntent
 from upp.sim.experts.geometry import unit
 from upp.sim.experts.planner import NoPathError, Workspace, path_length, plan_path
 from upp.sim.experts.state import PlanarState

@@ -30,7 +30,8 @@ import math
 
 import numpy as np
 
-from upp.sim.experts.base import PushingExpert, PushIntent
+from upp.sim.experts.base import PushingExpert
+from upp.sim.experts.config import PushIntent
 from upp.sim.experts.displacement import block_route
 from upp.sim.experts.geometry import Box, angle_diff_mod_pi, box_gap, unit
 from upp.sim.experts.planner import path_length

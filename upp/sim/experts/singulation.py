@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from upp.sim.experts.base import PushingExpert, PushIntent
+from upp.sim.experts.base import PushingExpert
+from upp.sim.experts.config import PushIntent
 from upp.sim.experts.geometry import box_gap, unit
 from upp.sim.experts.state import PlanarState
 

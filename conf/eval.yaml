@@ -16,6 +16,9 @@ prompt_kind: human
 # Parallel environment processes (gymnasium AsyncVectorEnv).
 n_envs: 2
 device: cpu
+# Intra-op threads of the policy process. 1 on CPU: the env workers share the cores, and OpenMP
+# threads competing with them made chunk sampling ~40x slower here (39 ms -> 1.5 s per chunk).
+torch_threads: 1
 use_ema: true
 # Override the policy's guidance scale / solver steps (null: as trained).
 cfg_scale: null

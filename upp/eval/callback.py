@@ -73,8 +73,10 @@ class RolloutCallback(L.Callback):
         import dataclasses
 
         policy = pl_module.eval_policy
-        was_training = policy.training
+        was_training, threads = policy.training, torch.get_num_threads()
         policy.eval()
+        if pl_module.device.type == "cpu":
+            torch.set_num_threads(1)  # the env workers need the other cores (see conf/eval.yaml)
         try:
             hw = self.image_hw or policy.image_shape
             if hw is None:
@@ -88,6 +90,7 @@ class RolloutCallback(L.Callback):
             )
         finally:
             policy.train(was_training)
+            torch.set_num_threads(threads)
         metrics: dict[str, float] = {}
         for row, s in summary.items():
             metrics[f"rollout/{row}/success_rate"] = s["success_rate"]

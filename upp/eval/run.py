@@ -14,6 +14,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
@@ -168,6 +169,8 @@ def rollout_suite(
 def evaluate(cfg: DictConfig) -> dict[str, Any]:
     """Evaluate ``cfg.checkpoint`` on ``cfg.suite``; writes eval_<suite>.json/.md to the run dir."""
     t0 = time.time()
+    if cfg.get("torch_threads"):
+        torch.set_num_threads(int(cfg.torch_threads))
     policy = load_for_eval(cfg.checkpoint, cfg.device, cfg.use_ema, cfg.cfg_scale, cfg.num_inference_steps)
     env_config = env_config_for(cfg.env, policy.image_hw)
     episodes = suite_episodes(cfg.suite, cfg.prompt_kind, cfg.videos_per_setting, cfg.seed_offset)

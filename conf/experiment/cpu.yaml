@@ -1,0 +1,41 @@
+# @package _global_
+# run with: upp-train experiment=cpu data.root=outputs/datasets/small
+# The CPU preset: object poses (low-dim encoder) + prompt, a 4 x 128 DiT, at 96 x 128 images for
+# the rollout videos. See README "Choosing the cpu preset" for the measurements behind it.
+defaults:
+  - override /data: lerobot
+  - override /model/encoder: lowdim
+  - override /model/objective: flow_matching
+  - override /model/conditioning: prompt
+  - override /trainer: cpu
+  - override /callbacks: rollout
+  - override /eval/suite@rollout_suite: smoke
+
+task_name: cpu
+shape:
+  image_height: 96
+  image_width: 128
+data:
+  root: ${paths.data_dir}/small
+  batch_size: 64
+  num_workers: 0
+model:
+  denoiser:
+    hidden_dim: 128
+    depth: 4
+    num_heads: 4
+  obs_encoder:
+    num_layers: 1
+optim:
+  optimizer:
+    lr: 3.0e-4
+  scheduler:
+    warmup_steps: 200
+trainer:
+  max_steps: 6000
+  log_every_n_steps: 25
+  num_sanity_val_steps: 0
+callbacks:
+  rollout:
+    every_n_epochs: 0
+    n_envs: 2

@@ -111,7 +111,8 @@ class GroupingExpert(PushingExpert):
         turn = angle_diff_mod_pi(tgt.theta, src.theta)
         near = NEAR_ALONG_M[0] < along < NEAR_ALONG_M[1] and abs(lateral) < NEAR_LATERAL_M
         if not near and self.mode != "turn":
-            self.mode = "transport" if self.mode == "transport" else "transport_new"
+            if self.mode != "transport":
+                self.mode, self.route = "transport", None  # (re-)enter: plan a new route
             return self._transport(state, goal + normal * STAGING_M)
         self.route = None
         # One error at a time, most important first, with hysteresis.
@@ -140,10 +141,9 @@ class GroupingExpert(PushingExpert):
     def _transport(self, state: PlanarState, staging: np.ndarray) -> PushIntent:
         """Follow a route (around the other blocks and the target) to the staging point."""
         p = state.object_poses[self.source, :2]
-        if self.mode == "transport_new" or not self.route:
+        if not self.route:
             obstacles = [i for i in range(state.n_objects) if i != self.source]
             self.route = block_route(state, self.source, staging, self.workspace, self.rng, obstacles)
-            self.mode = "transport"
         self.route[-1] = staging  # the target may have moved a little
         while len(self.route) > 1 and np.linalg.norm(self.route[0] - p) < SWITCH_M:
             self.route.pop(0)

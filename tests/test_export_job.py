@@ -65,3 +65,58 @@ def test_upp_eval_runs_an_exported_file(tiny_checkpoint: Path, tmp_path: Path):
     assert (tmp_path / "eval" / "eval_smoke.json").is_file() and (
         tmp_path / "eval" / "eval_smoke.md"
     ).is_file()
+
+
+def _load_script(name: str):
+    import importlib.util
+
+    from tests.conftest import REPO_ROOT
+
+    spec = importlib.util.spec_from_file_location(name, REPO_ROOT / "scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_exported_controller_needs_torch_only(tiny_checkpoint: Path, tmp_path: Path):
+    """The deploy controller runs with `upp` unimportable (as on a robot with only torch)."""
+    import subprocess
+    import sys
+
+    from tests.conftest import REPO_ROOT
+
+    out = tmp_path / "policy.pt"
+    export_from_config(
+        compose_config("export", [f"checkpoint={tiny_checkpoint}", f"output={out}"], output_dir=tmp_path)
+    )
+    code = f"""
+import sys, importlib.util
+sys.modules["upp"] = None  # any `import upp...` now fails
+import numpy as np
+spec = importlib.util.spec_from_file_location("d", {str(REPO_ROOT / "scripts" / "deploy_exported.py")!r})
+d = importlib.util.module_from_spec(spec); spec.loader.exec_module(d)
+c = d.ExportedController({str(out)!r})
+h, w = c.meta["image_shape"]
+c.reset({{"goal": np.eye(8, dtype=np.float32)[2]}})
+obs = {{"observation.images.table": np.zeros((h, w, 3), np.uint8),
+       "observation.images.wrist": np.zeros((h, w, 3), np.uint8),
+       "observation.state": np.array([0.3, 0, 0.008, 1, 0, 0, 0], np.float32)}}
+acts = [c(obs) for _ in range(10)]
+assert all(a.shape == (7,) and np.isfinite(a).all() for a in acts)
+print("ok", c.n_exec)
+"""
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.startswith("ok")
+
+
+def test_deploy_script_runs_the_exported_file_in_push_env(tiny_checkpoint: Path, tmp_path: Path):
+    out = tmp_path / "policy.pt"
+    export_from_config(
+        compose_config("export", [f"checkpoint={tiny_checkpoint}", f"output={out}"], output_dir=tmp_path)
+    )
+    result = _load_script("deploy_exported").main(
+        [str(out), "--time-limit", "0.5", "--setting", "table1/grouping"]
+    )
+    assert result["ticks"] == 5 and result["latency_ms"]["max"] > 0
+    assert set(result["errors"]) == {"pair_distance_m", "angle_diff_rad"}

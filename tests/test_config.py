@@ -80,7 +80,8 @@ def test_option_composes_and_instantiates(group: str, option: str, tmp_path: Pat
         cfg = compose_config(root, [f"hydra/launcher={option}"], output_dir=tmp_path)
         get_class(cfg.hydra.launcher._target_)
         return
-    composed = compose_config(root, [f"{group}={option}"], output_dir=tmp_path)
+    selector = f"{group}@{PACKAGES[group]}" if group in PACKAGES else group
+    composed = compose_config(root, [f"{selector}={option}"], output_dir=tmp_path)
     cfg = OmegaConf.create(run_config(composed))  # every interpolation resolves
     if group in ("experiment", "debug"):
         return  # presets only override other groups, which are tested on their own and end-to-end

@@ -53,6 +53,8 @@ class Policy(nn.Module):
         crop_ratio: prompt-aware crop (None: no crop).
         image_shape: expected (H, W) of the camera images, checked on input (None: any).
         min_range: normalization range floor (see ``upp.normalize``).
+        goal_image_encoder: an ``ImageEncoder`` for the goal image when ``encoder`` reads no images
+            (goal-image conditioning with the low-dim encoder); ignored otherwise.
     """
 
     def __init__(
@@ -70,6 +72,7 @@ class Policy(nn.Module):
         crop_ratio: float | None = None,
         image_shape: tuple[int, int] | list[int] | None = None,
         min_range: float = 1e-2,
+        goal_image_encoder: nn.Module | None = None,
     ) -> None:
         super().__init__()
         if n_obs_steps < 1 or horizon < 1 or not 1 <= n_action_steps <= horizon:
@@ -90,7 +93,12 @@ class Policy(nn.Module):
 
         self.encoder = encoder
         image_encoder = getattr(encoder, "image_encoder", None)
-        self.goal_encoder = conditioning(image_encoder=image_encoder)
+        # A policy that reads no images (object poses) can still be goal-image conditioned: the
+        # goal image then goes through its own encoder (owned, trained and saved here).
+        self.goal_image_encoder = goal_image_encoder if image_encoder is None else None
+        self.goal_encoder = conditioning(image_encoder=image_encoder or self.goal_image_encoder)
+        if self.goal_encoder.name != "goal_image":
+            self.goal_image_encoder = None
         if crop_ratio is not None and image_encoder is None:
             raise ValueError(
                 f"crop_ratio={crop_ratio} needs an image encoder; {type(encoder).__name__} reads no images"

@@ -26,6 +26,16 @@ model:
     num_heads: 4
   obs_encoder:
     num_layers: 1
+  # Only used by the goal-image baseline (model/conditioning=goal_image): the goal image goes
+  # through this small CNN, since the low-dim encoder reads no images.
+  goal_image_encoder:
+    _target_: upp.models.image_encoder.ImageEncoder
+    num_keypoints: 16
+    trunk:
+      _target_: upp.models.backbones.SmallCNN
+      channels: [16, 32, 64, 128]
+      convs_per_stage: 1
+      groups: 8
 optim:
   optimizer:
     lr: 3.0e-4

@@ -20,6 +20,9 @@ cfg_scale: 5.0
 num_inference_steps: null
 # Prompt-aware crop (random in training, centred in eval); null = no crop.
 crop_ratio: null
+# Goal-image conditioning with an encoder that reads no images (lowdim) needs its own image
+# encoder (an upp.models.image_encoder.ImageEncoder config); unused otherwise.
+goal_image_encoder: null
 # Floor on normalization ranges (nearly constant dims: EE height, two quaternion components).
 min_range: 0.01
 

@@ -88,3 +88,9 @@ def test_progress_lines_for_batch_jobs(tmp_path: Path, caplog):
     )
     assert any(line.startswith("step 4/4") for line in lines)
     assert any("val/loss" in line for line in lines)
+
+
+def test_bf16_autocast_trains(tmp_path: Path):
+    cfg = compose_config("train", [*TINY, "debug=fdr", "trainer.precision=bf16-mixed"], output_dir=tmp_path)
+    metrics = train(cfg)
+    assert math.isfinite(metrics["train/loss"])

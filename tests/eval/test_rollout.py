@@ -45,3 +45,27 @@ def test_more_episodes_than_slots_and_idle_slots(tmp_path):
     envs.close()
     assert [r["prompt"] for r in again] == [r["prompt"] for r in records]
     assert [r["errors"] for r in again] == [r["errors"] for r in records]
+
+
+def test_suite_scenes_never_repeat_training_scenes():
+    """Evaluation seeds come from another stream than collection's: for the same seed and the
+    same scene setting, the train and eval splits give different scenes."""
+    from upp.eval.run import suite_episodes
+    from upp.sim.scenes import scene_sampler
+
+    suite = {"name": "t", "episodes_per_setting": 20, "settings": {"grouping": "table1/grouping"}}
+    eval_scenes = {
+        tuple(
+            (o.x_m, o.y_m, o.theta_rad) for o in scene_sampler(e.setting, split="eval").sample(e.seed).objects
+        )
+        for e in suite_episodes(suite, "human", 0)
+    }
+    train = scene_sampler("train/grouping", split="train")
+    train_scenes = {tuple((o.x_m, o.y_m, o.theta_rad) for o in train.sample(s).objects) for s in range(200)}
+    assert len(eval_scenes) == 20 and not eval_scenes & train_scenes
+    # even the training preset itself, drawn from the eval split, never repeats a training scene
+    same_preset = scene_sampler("train/grouping", split="eval")
+    eval_of_train = {
+        tuple((o.x_m, o.y_m, o.theta_rad) for o in same_preset.sample(s).objects) for s in range(200)
+    }
+    assert not eval_of_train & train_scenes

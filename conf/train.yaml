@@ -21,6 +21,9 @@ tags: []
 seed: 0
 # Checkpoint to resume from (exact resume: weights, EMA, optimizer, scheduler, step, RNG state).
 ckpt_path: null
+# Intra-op CPU threads (null: torch's default). Set 1 when other processes share the cores:
+# competing OpenMP threads can slow small models down by orders of magnitude.
+torch_threads: null
 # Metric that checkpointing and early stopping watch; named once here, interpolated elsewhere.
 monitor: val/loss
 

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import lightning as L
+import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
@@ -54,6 +55,8 @@ def build_module(cfg: DictConfig, datamodule: L.LightningDataModule | None = Non
 
 def train(cfg: DictConfig) -> dict[str, Any]:
     """Fit a policy as ``cfg`` says; returns the final metrics and the checkpoint paths."""
+    if cfg.get("torch_threads"):
+        torch.set_num_threads(int(cfg.torch_threads))
     L.seed_everything(cfg.seed, workers=True)
     datamodule = instantiate(cfg.data)
     module = build_module(cfg, datamodule)

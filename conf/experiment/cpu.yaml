@@ -12,6 +12,8 @@ defaults:
   - override /eval/suite@rollout_suite: smoke
 
 task_name: cpu
+# One intra-op thread: small model, and the quickstart / other jobs share the two cores.
+torch_threads: 1
 shape:
   image_height: 96
   image_width: 128

@@ -2,26 +2,23 @@
 
 The goal pose puts the source's centre beside one of the target's long sides, a small gap away,
 with the target's yaw (mod pi); the sim's predicate asks for centres within ``grouping_eps_m``
-(5 cm) and yaws within ``grouping_delta_rad`` (15 deg). The expert works as an operator would:
+(5 cm) and yaws within ``grouping_delta_rad`` (15 deg). The expert works as an operator would,
+one error at a time, most important first:
 
-1. *transport*: push the source (orientation free, around the other blocks and the target) to a
-   staging point ``STAGING_M`` out from the goal on the chosen side;
-2. near the slot, correct one error at a time, most important first, each with its own push
-   (in the target's frame: yaw, position along the target, distance from it):
+1. *turn* (yaw error above ``TURN_RAD``, with hysteresis): push a long side with a lever arm, the
+   block sliding sideways towards the staging point (unless another block or the workspace edge
+   is that way), until the yaw matches the target's (mod pi);
+2. *transport*: push the block, its yaw held, along a clear route (around the other blocks and the
+   target, well inside the workspace) to a staging point ``STAGING_M`` out from the slot;
+3. *pursue*: once the block is out from the slot and within a funnel around the approach line (the
+   line out from the slot along the side's normal) with nothing in the way, push it towards a
+   point ``LOOKAHEAD_M`` ahead on that line, correcting the yaw on the way;
+4. *press*: on the line and close, push a long side into the slot; flush contact with the target's
+   side finishes the alignment.
 
-   - *turn*: push a long side with a lever arm until the yaw matches the target's (mod pi),
-     broadside and away from the target (unless the workspace edge is there);
-   - *slide*: push an end so the block slides along its long axis, now parallel to the target,
-     until it is abreast of the slot;
-   - *press*: push the outer long side towards the target until the block sits beside it; the
-     lever arm keeps the yaw, and flush contact with the target's side finishes the alignment.
-
-   Hysteresis on each error (enter above, leave below a smaller bound) keeps the expert from
-   dithering between pushes; every push keeps the yaw with a lever arm.
-
-The side (the one facing the source unless it is crowded or cut short by the workspace edge) and
-the slot's position along the target are drawn per episode from the expert's seeded generator,
-so demonstrations vary.
+The side is the one whose staging point the block reaches by the shorter clear route (crowded or
+unreachable sides cost more; a near tie is broken at random), and the slot's position along the
+target is drawn per episode from the expert's seeded generator, so demonstrations vary.
 """
 
 from __future__ import annotations
@@ -34,7 +31,7 @@ from upp.sim.experts.base import PushingExpert
 from upp.sim.experts.config import PushIntent
 from upp.sim.experts.displacement import block_route
 from upp.sim.experts.geometry import Box, angle_diff_mod_pi, box_gap, unit
-from upp.sim.experts.planner import path_length
+from upp.sim.experts.planner import Workspace, path_length
 from upp.sim.experts.state import PlanarState
 
 GAP_M = 0.004
@@ -43,20 +40,34 @@ STAGING_M = 0.07
 """Distance of the staging point out from the goal along the side's normal."""
 EDGE_MARGIN_M = 0.04
 """The staging point keeps this far inside the EE workspace (room for the pusher behind it)."""
+SIDE_TIE_M = 0.03
+"""Route lengths to the two sides' staging points this close count as a tie (either side)."""
+CROWDED_COST_M = 0.3
+"""Extra cost of a side whose staging area is crowded or off the reachable workspace."""
+ROUTE_INSET_M = 0.03
+"""The block's route keeps this much further inside the workspace than displacement's."""
 SLOT_SHIFT_M = 0.008
 """Half range of the random shift of the slot along the target's long axis."""
-NEAR_ALONG_M = (-0.01, 0.22)
-NEAR_LATERAL_M = 0.15
-"""The near field, in the target's frame: distance out from the goal line, and along the target."""
+LINE_OUT_M = (0.01, 0.30)
+LINE_ALONG_M = 0.03
+LINE_FUNNEL = 0.8
+"""The block pursues the approach line when it is out from the slot (beyond ``LINE_OUT_M[0]``) and
+within ``LINE_ALONG_M + LINE_FUNNEL * out`` of the line, along the target."""
+LOOKAHEAD_M = 0.05
+"""How far ahead on the approach line the pursued point runs."""
+TURN_RAD = (math.radians(30.0), math.radians(10.0))
+"""(enter, leave) bounds of the yaw error that start and end a turn (pushing a long side with a
+lever arm, the block sliding sideways); smaller errors are corrected on the way in."""
+TURN_SPEED_M_S = 0.05
+TURN_ROOM_M = 0.08
+"""Room needed on the side a block is turned towards."""
+PRESS_OUT_M = 0.06
+PRESS_ALONG_M = 0.02
+PRESS_TURN_RAD = math.radians(25.0)
+"""Close to the slot, on the line and about parallel: press straight into the slot."""
 SWITCH_M = 0.03
 """Aim at the next route point once the block's centre is this close to the current one."""
-TURN_RAD = (math.radians(14.0), math.radians(6.0))
-SLIDE_M = (0.025, 0.01)
-"""(enter, leave) bounds of the yaw and along-target errors that start and end a turn or slide."""
-TURN_SPEED_M_S = 0.05
 PRESS_SPEED_M_S = 0.04
-TURN_ROOM_M = 0.08
-"""Room needed in the direction a block is turned."""
 
 
 def slot_pose(target: Box, source: Box, side: float, shift_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -77,12 +88,32 @@ class GroupingExpert(PushingExpert):
         tgt, src = state.box(self.task.target_index), state.box(self.source)
         near_side = 1.0 if float((src.center - tgt.center) @ tgt.axes[1]) >= 0 else -1.0
         self.shift_m = float(self.rng.uniform(-SLOT_SHIFT_M, SLOT_SHIFT_M))
-        self.side = near_side
-        if self._crowded(state, near_side) and not self._crowded(state, -near_side):
-            self.side = -near_side
+        # The side whose staging point the block reaches by the shorter clear route (the near
+        # side on a near tie, broken at random so that demonstrations vary).
+        cost = {side: self._side_cost(state, side) for side in (near_side, -near_side)}
+        tie = abs(cost[near_side] - cost[-near_side]) < SIDE_TIE_M
+        self.side = (
+            (near_side if self.rng.random() < 0.7 else -near_side) if tie else min(cost, key=cost.__getitem__)
+        )
         self.route: list[np.ndarray] | None = None
         self.mode = ""
         self.turn_sign = 1.0
+
+    def _side_cost(self, state: PlanarState, side: float) -> float:
+        """Route length (m) of the block to the staging point of ``side``; crowded sides cost more."""
+        assert self.task is not None and self.task.target_index is not None
+        tgt, src = state.box(self.task.target_index), state.box(self.source)
+        goal, normal = slot_pose(tgt, src, side, self.shift_m)
+        staging = goal + normal * STAGING_M
+        obstacles = [i for i in range(state.n_objects) if i != self.source]
+        route = block_route(state, self.source, staging, self._route_region(), self.rng, obstacles)
+        return path_length(src.center, np.array(route)) + (
+            CROWDED_COST_M if self._crowded(state, side) else 0.0
+        )
+
+    def _route_region(self) -> Workspace:
+        """Where the block's route may run: well inside the workspace (room to push from behind)."""
+        return self.workspace.shrunk(ROUTE_INSET_M)
 
     def _crowded(self, state: PlanarState, side: float) -> bool:
         """Whether the staging area of ``side`` holds another block or lies off the reachable workspace."""
@@ -107,43 +138,74 @@ class GroupingExpert(PushingExpert):
         tgt, src = state.box(self.task.target_index), state.box(self.source)
         goal, normal = slot_pose(tgt, src, self.side, self.shift_m)
         rel = src.center - goal
-        along, lateral = float(rel @ normal), float(rel @ tgt.axes[0])
+        out, along = float(rel @ normal), float(rel @ tgt.axes[0])
         turn = angle_diff_mod_pi(tgt.theta, src.theta)
-        near = NEAR_ALONG_M[0] < along < NEAR_ALONG_M[1] and abs(lateral) < NEAR_LATERAL_M
-        if not near and self.mode != "turn":
-            if self.mode != "transport":
-                self.mode, self.route = "transport", None  # (re-)enter: plan a new route
-            return self._transport(state, goal + normal * STAGING_M)
-        self.route = None
-        # One error at a time, most important first, with hysteresis.
         if abs(turn) > TURN_RAD[0] or (self.mode == "turn" and abs(turn) > TURN_RAD[1]):
             if self.mode != "turn":
-                self.turn_sign = self._turn_sign(state, src, tgt)
                 self.mode = "turn"
+                self.turn_sign = self._turn_sign(state, src, goal + normal * STAGING_M)
             return PushIntent(self.turn_sign * src.axes[1], TURN_SPEED_M_S, 0.05 * abs(turn), turn, True)
-        if abs(lateral) > SLIDE_M[0] or (self.mode == "slide" and abs(lateral) > SLIDE_M[1]):
-            self.mode = "slide"
-            return PushIntent(-math.copysign(1.0, lateral) * tgt.axes[0], TURN_SPEED_M_S, abs(lateral), turn)
-        self.mode = "press"
-        dist = float(np.linalg.norm(rel))
-        direction = unit(goal - src.center) if dist > 1e-3 else -normal
-        return PushIntent(
-            direction, PRESS_SPEED_M_S, along + abs(lateral), rotation_rad=turn, sides_only=True
+        on_line = LINE_OUT_M[0] < out < LINE_OUT_M[1] and abs(along) < LINE_ALONG_M + LINE_FUNNEL * out
+        if on_line and self._lane_clear(state, src, goal):
+            self.route = None
+            if out < PRESS_OUT_M and abs(along) < PRESS_ALONG_M:
+                self.mode = "press"
+                dist = float(np.linalg.norm(rel))
+                direction = unit(goal - src.center) if dist > 1e-3 else -normal
+                return PushIntent(direction, PRESS_SPEED_M_S, out + abs(along), turn, sides_only=True)
+            self.mode = "pursue"
+            return self._pursue(src, goal, normal, out, along, turn)
+        if self.mode != "transport":
+            self.mode, self.route = "transport", None  # (re-)enter: plan a new route
+        intent = self._transport(state, goal + normal * STAGING_M)
+        return PushIntent(intent.direction, intent.speed_m_s, intent.progress_m, turn)  # keep the yaw
+
+    def _pursue(
+        self, src: Box, goal: np.ndarray, normal: np.ndarray, out: float, along: float, turn: float
+    ) -> PushIntent:
+        """Push the block broadside towards a point ``LOOKAHEAD_M`` ahead on the approach line
+        (the line out from the slot along the side's normal): the broadside push steers the block
+        square to its travel, so it arrives on the line already parallel to the target."""
+        aim = goal + normal * max(out - LOOKAHEAD_M, PRESS_OUT_M * 0.5)
+        to = aim - src.center
+        direction = unit(to) if np.linalg.norm(to) > 1e-4 else -normal
+        rotation = turn  # turn to the target's yaw (mod pi) on the way in
+        speed = float(np.clip(0.02 + 0.5 * out, 0.03, self.cfg.push_speed_m_s))
+        return PushIntent(direction, speed, out + abs(along) + 0.05 * abs(turn), rotation)
+
+    def _lane_clear(self, state: PlanarState, src: Box, goal: np.ndarray) -> bool:
+        """Whether the block can travel from where it is to the slot without sweeping another block."""
+        assert self.task is not None
+        d = goal - src.center
+        length = float(np.linalg.norm(d))
+        if length < 1e-3:
+            return True
+        lane = Box(
+            *(0.5 * (src.center + goal)),
+            math.atan2(d[1], d[0]),
+            0.5 * length,
+            src.half_length_m + 0.005,
         )
+        others = state.boxes(exclude=(self.source, self.task.target_index))
+        return all(float(lane.signed_distance(b.corners()).min()) > 0.0 for b in others)
 
     def alternative_intent(self, state: PlanarState) -> PushIntent | None:
-        """Turning: if the preferred side cannot be reached, turn the block from the other one."""
-        if self.mode != "turn":
-            return None
-        self.turn_sign = -self.turn_sign
-        return self.intent(state)
+        """Turning: if the preferred side cannot be reached, turn the block from the other one;
+        pressing: if no long side suits, push on any face."""
+        if self.mode == "turn":
+            self.turn_sign = -self.turn_sign
+            return self.intent(state)
+        if self.mode == "press":
+            intent = self.intent(state)
+            return PushIntent(intent.direction, intent.speed_m_s, intent.progress_m, intent.rotation_rad)
+        return None
 
     def _transport(self, state: PlanarState, staging: np.ndarray) -> PushIntent:
         """Follow a route (around the other blocks and the target) to the staging point."""
         p = state.object_poses[self.source, :2]
         if not self.route:
             obstacles = [i for i in range(state.n_objects) if i != self.source]
-            self.route = block_route(state, self.source, staging, self.workspace, self.rng, obstacles)
+            self.route = block_route(state, self.source, staging, self._route_region(), self.rng, obstacles)
         self.route[-1] = staging  # the target may have moved a little
         while len(self.route) > 1 and np.linalg.norm(self.route[0] - p) < SWITCH_M:
             self.route.pop(0)
@@ -153,16 +215,16 @@ class GroupingExpert(PushingExpert):
         speed = float(np.clip(0.02 + 0.5 * remaining, 0.03, self.cfg.push_speed_m_s))
         return PushIntent(direction, speed, progress_m=remaining + STAGING_M)
 
-    def _turn_sign(self, state: PlanarState, src: Box, tgt: Box) -> float:
-        """Which way (+-1 along the block's short axis) to push a block being turned: away from
-        the target, unless that way is blocked by another block or the workspace edge."""
-        away = 1.0 if float(src.axes[1] @ (src.center - tgt.center)) >= 0 else -1.0
+    def _turn_sign(self, state: PlanarState, src: Box, aim: np.ndarray) -> float:
+        """Which way (+-1 along the block's short axis) to push a block being turned: towards
+        ``aim`` (turning on the way), unless that way is blocked by another block or the edge."""
+        toward = 1.0 if float(src.axes[1] @ (aim - src.center)) >= 0 else -1.0
         region = self.workspace.shrunk(EDGE_MARGIN_M)
         others = state.boxes(exclude=(self.source,))
-        for sign in (away, -away):
+        for sign in (toward, -toward):
             path = [src.center + sign * src.axes[1] * d for d in np.linspace(0.02, TURN_ROOM_M, 4)]
             if region.contains(path[-1]) and all(
                 box_gap(src.moved(*c, src.theta), o) > 0.005 for c in path for o in others
             ):
                 return sign
-        return away
+        return toward

@@ -17,8 +17,9 @@ import pytest
 from tests.conftest import REPO_ROOT
 from tests.hydra_utils import compose_config
 from upp import keys
+from upp.data.atomic import recover
 from upp.data.collect import STATE_FILE, collect, skill_plans
-from upp.data.reader import LeRobotReader
+from upp.data.reader import DatasetError, LeRobotReader
 
 # Small images and the fast codec keep this under a minute; the pipeline is the one of the paper preset.
 FAST = [
@@ -127,8 +128,16 @@ def test_killed_collection_leaves_a_valid_dataset_and_resumes(tmp_path: Path):
         os.killpg(child.pid, signal.SIGKILL)  # mid-episode or mid-commit: either must be safe
         child.wait()
 
-    reader = LeRobotReader(root)
-    reader.validate()
+    try:
+        reader = LeRobotReader(root)
+        reader.validate()
+    except DatasetError as e:
+        # Killed between a commit's journal and its last rename: readers must refuse the dataset
+        # (never load it half-applied), and the next writer rolls the commit forward.
+        assert "interrupted" in str(e)
+        assert recover(root)
+        reader = LeRobotReader(root)
+        reader.validate()
     partial = _seeds(reader)
     assert len(partial) >= 2 and len(set(partial)) == len(partial)
 

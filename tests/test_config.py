@@ -77,6 +77,8 @@ def test_option_composes_and_instantiates(group: str, option: str, tmp_path: Pat
     if not (CONF_DIR / f"{root}.yaml").exists():
         pytest.fail(f"root config {root}.yaml is missing")
     if group == "hydra/launcher":
+        if option == "slurm":
+            pytest.importorskip("hydra_plugins.hydra_submitit_launcher", reason="needs the [cluster] extra")
         cfg = compose_config(root, [f"hydra/launcher={option}"], output_dir=tmp_path)
         get_class(cfg.hydra.launcher._target_)
         return

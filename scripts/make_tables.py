@@ -110,13 +110,19 @@ def table1(results: list[dict[str, Any]]) -> str:
         "|---|---|---|---|---|---|",
     ]
     for (method, variant), row in sorted(cells.items()):
-        paper = PAPER_TABLE1[method]
-        lines.append(
-            f"| {method} | {variant} | "
-            + " | ".join(row.get(t, "—") for t in TASKS)
-            + f" | {paper['displacement']} / {paper['grouping']} / {paper['singulation']} |"
-        )
+        lines.append(_task_row(method, variant, [row.get(t, "—") for t in TASKS], PAPER_TABLE1[method]))
     return "\n".join(lines) + "\n"
+
+
+def _task_row(method: str, variant: str, cells: list[str], paper: dict[str, int]) -> str:
+    """| method | variant | D | G | S | paper D / G / S |"""
+    return (
+        f"| {method} | {variant} | "
+        + " | ".join(cells)
+        + " | "
+        + " / ".join(str(paper[t]) for t in TASKS)
+        + " |"
+    )
 
 
 def table2(results: list[dict[str, Any]]) -> str:
@@ -148,12 +154,8 @@ def unseen(results: list[dict[str, Any]]) -> str:
         method = method_of(r["policy"])
         if r["suite"] != "unseen" or method != "Unified Policy (Ours)":
             continue
-        p = PAPER_UNSEEN
-        lines.append(
-            f"| {method} | {variant_of(r['policy'])} | "
-            + " | ".join(_cell(r["summary"], t) for t in TASKS)
-            + f" | {p['displacement']} / {p['grouping']} / {p['singulation']} |"
-        )
+        cells = [_cell(r["summary"], t) for t in TASKS]
+        lines.append(_task_row(method, variant_of(r["policy"]), cells, PAPER_UNSEEN))
     return "\n".join(lines) + "\n"
 
 

@@ -75,3 +75,22 @@ def next_file(chunk_index: int, file_index: int, chunks_size: int) -> tuple[int,
 
 def journal_path(root: Path) -> Path:
     return Path(root) / STAGING_DIR / JOURNAL_NAME
+
+
+class InfoView:
+    """Properties read from ``self.info`` (meta/info.json), shared by the reader and the writer."""
+
+    info: dict
+
+    @property
+    def fps(self) -> int:
+        return int(self.info["fps"])
+
+    @property
+    def features(self) -> dict[str, dict]:
+        """All features, default columns included (info.json's ``features``)."""
+        return self.info["features"]
+
+    @property
+    def video_keys(self) -> list[str]:
+        return [k for k, ft in self.info["features"].items() if ft["dtype"] == "video"]

@@ -54,7 +54,7 @@ def read_parquet(path: Path, columns: Sequence[str] | None = None) -> pa.Table:
         raise DatasetError(path, f"truncated or corrupt parquet ({e})") from e
 
 
-class LeRobotReader:
+class LeRobotReader(layout.InfoView):
     """A LeRobot v3.0 dataset on disk (read-only)."""
 
     def __init__(self, root: str | Path) -> None:
@@ -196,18 +196,6 @@ class LeRobotReader:
                 )
 
     # ------------------------------------------------------------------ properties
-
-    @property
-    def fps(self) -> int:
-        return int(self.info["fps"])
-
-    @property
-    def features(self) -> dict[str, dict]:
-        return self.info["features"]
-
-    @property
-    def video_keys(self) -> list[str]:
-        return [k for k, ft in self.info["features"].items() if ft["dtype"] == "video"]
 
     @property
     def num_episodes(self) -> int:

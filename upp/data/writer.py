@@ -82,7 +82,7 @@ def _write_json(obj: Any, path: Path) -> None:
         json.dump(obj, f, indent=4, ensure_ascii=False)
 
 
-class LeRobotWriter:
+class LeRobotWriter(layout.InfoView):
     """Create or resume a LeRobot v3.0 dataset at ``root``.
 
     Args:
@@ -255,19 +255,6 @@ class LeRobotWriter:
         self._video_end_s = {k: float(last[f"videos/{k}/to_timestamp"]) for k in self.video_keys}
 
     # ------------------------------------------------------------------ properties
-
-    @property
-    def fps(self) -> int:
-        return int(self.info["fps"])
-
-    @property
-    def features(self) -> dict[str, dict]:
-        """All features, default columns included (info.json's ``features``)."""
-        return self.info["features"]
-
-    @property
-    def video_keys(self) -> list[str]:
-        return [k for k, ft in self.info["features"].items() if ft["dtype"] == "video"]
 
     @property
     def num_episodes(self) -> int:

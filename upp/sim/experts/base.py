@@ -217,15 +217,8 @@ class PushingExpert(ABC):
             lim = max_offset(box, face, self.footprint)
             for offset in (0.0, -0.5 * lim, 0.5 * lim, -lim, lim):  # the middle first
                 contact = Contact(face, offset)
-                pre = self._pre_contact(box, contact)
-                if pre is None:
-                    continue
-                pre_xy, yaw = pre
-                at_xy, _ = ee_pose_at(box, contact, self.footprint)
-                if (
-                    self.footprint.clearance(pre_xy, yaw, others) < self.cfg.pad_clearance_m
-                    or self.footprint.clearance(at_xy, yaw, others) < self.cfg.pad_clearance_m
-                ):
+                touches = self._touches_others(box, contact, others)
+                if touches is None or touches:
                     continue
                 cands.append(
                     (math.exp(4.0 * float(push @ preferred)) * (1.0 - 0.1 * abs(offset) / lim), contact)
@@ -355,19 +348,27 @@ class PushingExpert(ABC):
                 offsets = np.clip(base + self.rng.normal(0.0, self.cfg.contact_jitter_m, 3), -lim, lim)
             for s in offsets.tolist():
                 contact = Contact(face, s)
-                pre = self._pre_contact(box, contact)
-                if pre is None:
+                touches = self._touches_others(box, contact, others)
+                if touches is None:
                     continue
-                pre_xy, yaw = pre
-                at_xy, _ = ee_pose_at(box, contact, self.footprint)
-                touches = (
-                    self.footprint.clearance(pre_xy, yaw, others) < self.cfg.pad_clearance_m
-                    or self.footprint.clearance(at_xy, yaw, others) < self.cfg.pad_clearance_m
-                )
                 if touches and not self.may_touch_others():
                     continue
                 cands.append((weight * (0.05 if touches else 1.0), contact))
         return cands
+
+    def _touches_others(self, box: Box, contact: Contact, others: list[Box]) -> bool | None:
+        """Whether the pads come closer than ``pad_clearance_m`` to another block at the
+        pre-contact or the contact pose; None when the contact has no pre-contact pose."""
+        pre = self._pre_contact(box, contact)
+        if pre is None:
+            return None
+        pre_xy, yaw = pre
+        at_xy, _ = ee_pose_at(box, contact, self.footprint)
+        limit = self.cfg.pad_clearance_m
+        return bool(
+            self.footprint.clearance(pre_xy, yaw, others) < limit
+            or self.footprint.clearance(at_xy, yaw, others) < limit
+        )
 
     def _plan_contact(self, state: PlanarState, intent: PushIntent) -> _Plan | None:
         """Choose a contact (seeded, weighted) and a collision-free path to its pre-contact pose."""

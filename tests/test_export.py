@@ -16,13 +16,18 @@ _ = single_thread
 
 
 @pytest.mark.parametrize(
-    ("conditioning", "objective", "crop"),
-    [("prompt", "flow_matching", 0.9), ("goal_image", "flow_matching", None), ("prompt", "diffusion", None)],
+    ("conditioning", "objective", "crop", "extra"),
+    [
+        ("prompt", "flow_matching", 0.9, {}),
+        ("goal_image", "flow_matching", None, {}),
+        ("prompt", "diffusion", None, {}),
+        ("prompt", "flow_matching", None, {"encoder": "objects", "action_frame": "relative"}),
+    ],
 )
 def test_exported_sampler_matches_eager(
-    conditioning: str, objective: str, crop: float | None, tmp_path: Path
+    conditioning: str, objective: str, crop: float | None, extra: dict, tmp_path: Path
 ):
-    policy = tiny_policy(conditioning, objective, crop_ratio=crop, cfg_scale=5.0).train()
+    policy = tiny_policy(conditioning, objective, crop_ratio=crop, cfg_scale=5.0, **extra).train()
     batch, noise = synthetic_batch(2), torch.randn(2, 16, 7)
     path = tmp_path / "sampler.pt"
     export_policy(policy, batch, noise, path)

@@ -252,6 +252,7 @@ def test_crop_policy_trains_and_samples():
         ["model/objective=diffusion", "model/conditioning=prompt"],
         ["model/objective=diffusion", "model/conditioning=goal_image"],
         ["model/encoder=lowdim", "model/conditioning=none"],
+        ["model/encoder=objects", "model/conditioning=prompt", "model.action_frame=relative"],
     ],
     ids=lambda o: ",".join(s.split("=")[1] for s in o),
 )
@@ -264,7 +265,7 @@ def test_the_ablation_grid_builds_from_the_real_configs(overrides: list[str], tm
         f"shape.image_height={HEIGHT}",
         f"shape.image_width={WIDTH}",
     ]
-    if "model/encoder=lowdim" in overrides:
+    if "model/encoder=lowdim" in overrides or "model/encoder=objects" in overrides:
         shrink = [s for s in shrink if "encoder" not in s and "crop" not in s]
     cfg = compose_config("train", [*shrink, *overrides], output_dir=tmp_path)
     policy = instantiate(cfg.model)

@@ -5,7 +5,10 @@ from __future__ import annotations
 import pytest
 import torch
 
-from upp.normalize import MinMaxNormalizer
+from tests.models.tiny import HEIGHT, WIDTH, synthetic_batch, tiny_policy
+from upp import keys
+from upp.data.synthetic import SyntheticPushDataset, dataset_stats
+from upp.normalize import MinMaxNormalizer, absolute_from_relative, relative_to_state
 
 
 def _stats() -> dict[str, torch.Tensor]:
@@ -47,3 +50,27 @@ def test_bad_stats_are_rejected():
     norm.set_stats({"min": torch.zeros(3), "max": torch.ones(3)})
     with pytest.raises(ValueError, match="3 features"):
         norm.normalize(torch.zeros(2, 4))
+
+
+def test_relative_action_frame_round_trip_and_training_target():
+    batch = synthetic_batch(3)
+    now = batch[keys.STATE][:, -1]  # (B, 7) current EE pose
+    rel = relative_to_state(batch[keys.ACTION], now)
+    torch.testing.assert_close(rel[..., :3], batch[keys.ACTION][..., :3] - now[:, None, :3])
+    torch.testing.assert_close(rel[..., 3:], batch[keys.ACTION][..., 3:])  # orientation stays absolute
+    torch.testing.assert_close(absolute_from_relative(rel, now), batch[keys.ACTION])
+
+    policy = tiny_policy(action_frame="relative")
+    norm = policy.normalizers["action"]
+    stats = dataset_stats(SyntheticPushDataset(16, 2, 16, HEIGHT, WIDTH))
+    rel_stats = stats[keys.ACTION_RELATIVE]
+    torch.testing.assert_close(norm.center, (rel_stats["min"] + rel_stats["max"]) / 2)
+    # What the denoiser regresses is the relative chunk, normalized; decoding gives world poses back.
+    target = policy._prepare(batch)[keys.ACTION]
+    torch.testing.assert_close(target, norm.normalize(rel))
+    torch.testing.assert_close(policy.decode_actions(target, batch), batch[keys.ACTION], atol=1e-6, rtol=0)
+    with pytest.raises(ValueError, match="action_frame"):
+        tiny_policy(action_frame="delta")
+    stats.pop(keys.ACTION_RELATIVE)
+    with pytest.raises(KeyError, match=keys.ACTION_RELATIVE):
+        policy.set_normalization(stats)

@@ -58,7 +58,7 @@ class ChunkSampler(nn.Module):
             raise ValueError(f"expected inputs {[*self.input_names, 'noise']}, got {len(inputs)} tensors")
         batch = dict(zip(self.input_names, inputs[:-1], strict=True))
         sample = self.policy.sample_normalized(batch, inputs[-1])
-        return self.policy._normalizer(keys.ACTION).unnormalize(sample)  # (B, T_pred, 7)
+        return self.policy.decode_actions(sample, batch)  # (B, T_pred, 7) world-frame poses
 
 
 def _inputs(sampler: ChunkSampler, batch: Mapping[str, Tensor], noise: Tensor) -> tuple[Tensor, ...]:

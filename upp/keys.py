@@ -36,6 +36,10 @@ GOAL_IMAGE = "observation.images.goal"
 ACTION = "action"
 ACTION_IS_PAD = "action_is_pad"
 TASK_INDEX = "task_index"
+# Statistics entry (not a batch key): actions in the chunk-relative frame of the policy's
+# ``action_frame="relative"``, i.e. a_{t+k} with its position minus the current EE position q_t.
+ACTION_RELATIVE = "action.relative"
+POSITION_DIMS = 3  # x, y, z lead STATE and ACTION
 
 STATE_DIM = 7
 ACTION_DIM = 7

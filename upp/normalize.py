@@ -20,6 +20,10 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from upp import keys
+
+ACTION_FRAMES = ("absolute", "relative")
+
 
 class MinMaxNormalizer(nn.Module):
     """Maps ``x`` in ``[min, max]`` (per last-dim feature) to ``[-1, 1]`` and back.
@@ -97,3 +101,32 @@ class MinMaxNormalizer(nn.Module):
 
     def extra_repr(self) -> str:
         return f"name={self.name!r}, dim={self.dim}, min_range={self.min_range}"
+
+
+def relative_to_state(actions: Tensor, state_now: Tensor) -> Tensor:
+    """Chunk-relative actions: ``actions (..., T, 7)`` with positions minus ``state_now (..., 7)``'s.
+
+    Only the position moves into the current EE frame; the orientation stays absolute (pushing
+    turns about the vertical axis only, and absolute yaw is what the env takes).
+    """
+    p = keys.POSITION_DIMS
+    return torch.cat([actions[..., :p] - state_now[..., None, :p], actions[..., p:]], dim=-1)
+
+
+def absolute_from_relative(actions: Tensor, state_now: Tensor) -> Tensor:
+    """Inverse of :func:`relative_to_state`."""
+    p = keys.POSITION_DIMS
+    return torch.cat([actions[..., :p] + state_now[..., None, :p], actions[..., p:]], dim=-1)
+
+
+def summary_stats(x: Tensor) -> dict[str, Tensor]:
+    """``{min, max, mean, std}`` (float32, (D,)) of ``x`` (N, D), computed in float64."""
+    x = x.double().reshape(-1, x.shape[-1])
+    if x.shape[0] == 0:
+        raise ValueError("summary stats need at least one row")
+    return {
+        "min": x.min(0).values.float(),
+        "max": x.max(0).values.float(),
+        "mean": x.mean(0).float(),
+        "std": x.std(0, correction=0).float(),
+    }

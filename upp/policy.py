@@ -29,7 +29,7 @@ from torch import Tensor, nn
 from upp import keys
 from upp.models.conditioning import GoalConditioner
 from upp.models.crop import PromptAwareCrop
-from upp.normalize import MinMaxNormalizer
+from upp.normalize import ACTION_FRAMES, MinMaxNormalizer, absolute_from_relative, relative_to_state
 from upp.objectives.base import ModelFn, Objective, masked_mse
 from upp.objectives.cfg import guided_model_fn
 
@@ -55,6 +55,12 @@ class Policy(nn.Module):
         min_range: normalization range floor (see ``upp.normalize``).
         goal_image_encoder: an ``ImageEncoder`` for the goal image when ``encoder`` reads no images
             (goal-image conditioning with the low-dim encoder); ignored otherwise.
+        action_frame: ``"absolute"`` (paper: chunk of EE poses in the world frame) or
+            ``"relative"`` (positions relative to the current EE position q_t, orientation
+            absolute; normalized with ``keys.ACTION_RELATIVE`` statistics). Relative chunks take
+            away the "copy the current pose" shortcut: expert commands sit millimetres from the
+            measured pose, so an absolute-pose model can score well while standing still.
+            Inputs and outputs of ``predict_chunk`` are world-frame poses in both cases.
     """
 
     def __init__(
@@ -73,6 +79,7 @@ class Policy(nn.Module):
         image_shape: tuple[int, int] | list[int] | None = None,
         min_range: float = 1e-2,
         goal_image_encoder: nn.Module | None = None,
+        action_frame: str = "absolute",
     ) -> None:
         super().__init__()
         if n_obs_steps < 1 or horizon < 1 or not 1 <= n_action_steps <= horizon:
@@ -82,6 +89,8 @@ class Policy(nn.Module):
             )
         if not (isinstance(cfg_scale, int | float) and math.isfinite(cfg_scale)):
             raise ValueError(f"cfg_scale must be a finite number, got {cfg_scale!r}")
+        if action_frame not in ACTION_FRAMES:
+            raise ValueError(f"action_frame must be one of {list(ACTION_FRAMES)}, got {action_frame!r}")
         if num_inference_steps is not None and num_inference_steps < 1:
             raise ValueError(f"num_inference_steps must be >= 1 or None, got {num_inference_steps}")
         self.n_obs_steps = int(n_obs_steps)  # T_obs
@@ -90,6 +99,7 @@ class Policy(nn.Module):
         self.cfg_scale = float(cfg_scale)
         self.num_inference_steps = int(num_inference_steps or objective.default_num_steps)
         self.image_shape = tuple(int(s) for s in image_shape) if image_shape is not None else None
+        self.action_frame = action_frame
 
         self.encoder = encoder
         image_encoder = getattr(encoder, "image_encoder", None)
@@ -112,7 +122,12 @@ class Policy(nn.Module):
             action_dim=keys.ACTION_DIM, horizon=horizon, obs_dim=self.obs_encoder.dim, goal_dim=goal_dim
         )
         self.objective = objective
-        norm_keys = [keys.STATE, keys.ACTION] + [k for k in encoder.input_keys if k == keys.ENV_STATE]
+        # Object poses are min-max normalized unless the encoder reads them in robot units
+        # (``ObjectTokenEncoder`` projects them through the camera).
+        env_state_raw = not getattr(encoder, "normalizes_env_state", True)
+        norm_keys = [keys.STATE, keys.ACTION] + [
+            k for k in encoder.input_keys if k == keys.ENV_STATE and not env_state_raw
+        ]
         self.normalizers = nn.ModuleDict(
             {_NORMALIZED[k]: MinMaxNormalizer(_DIMS[k], min_range, name=k) for k in norm_keys}
         )
@@ -167,12 +182,16 @@ class Policy(nn.Module):
         return {"backbone": backbone, "rest": [p for p in self.parameters() if id(p) not in ids]}
 
     def set_normalization(self, stats: Mapping[str, Mapping[str, Any]]) -> None:
-        """Store min/max of each normalized key (STATE, ACTION, and ENV_STATE for the low-dim encoder)."""
-        missing = [k for k in self._norm_keys() if k not in stats]
+        """Store min/max of each normalized key (STATE, ACTION, and ENV_STATE for the low-dim encoder;
+        with ``action_frame="relative"`` the action normalizer takes ``keys.ACTION_RELATIVE``)."""
+        source = {k: k for k in self._norm_keys()}
+        if self.action_frame == "relative":
+            source[keys.ACTION] = keys.ACTION_RELATIVE
+        missing = [s for s in source.values() if s not in stats]
         if missing:
             raise KeyError(f"normalization stats missing keys {missing}; got {sorted(stats)}")
-        for key in self._norm_keys():
-            self.normalizers[_NORMALIZED[key]].set_stats(stats[key])
+        for key, src in source.items():
+            self.normalizers[_NORMALIZED[key]].set_stats(stats[src])
 
     def _norm_keys(self) -> list[str]:
         return [k for k, name in _NORMALIZED.items() if name in self.normalizers]
@@ -230,6 +249,8 @@ class Policy(nn.Module):
         device = self._device()
         wanted = (*self.observation_keys, *self.goal_keys, keys.ACTION, keys.ACTION_IS_PAD)
         out = {k: batch[k].to(device, non_blocking=True) for k in wanted if k in batch}
+        if self.action_frame == "relative" and keys.ACTION in out:
+            out[keys.ACTION] = relative_to_state(out[keys.ACTION].float(), out[keys.STATE][:, -1].float())
         if self.crop is not None:
             out = self.crop(out)
         for key in self._norm_keys():
@@ -298,7 +319,16 @@ class Policy(nn.Module):
         (``GOAL (B, 8)`` or ``GOAL_IMAGE (B, 3, H, W)``). ``noise`` (B, T_pred, 7) pins the initial
         sample. Runs in the module's current mode (call ``.eval()`` for deployment).
         """
-        return self._normalizer(keys.ACTION).unnormalize(self.sample_normalized(batch, noise))
+        return self.decode_actions(self.sample_normalized(batch, noise), batch)
+
+    def decode_actions(self, normalized: Tensor, batch: Mapping[str, Tensor]) -> Tensor:
+        """Normalized chunk (B, T_pred, 7) -> world-frame EE poses; ``batch`` gives the raw
+        current state q_t (``batch[STATE][:, -1]``) for relative chunks."""
+        actions = self._normalizer(keys.ACTION).unnormalize(normalized)
+        if self.action_frame == "relative":
+            now = batch[keys.STATE][:, -1].to(actions.device, actions.dtype)
+            actions = absolute_from_relative(actions, now)
+        return actions
 
     def reset(self) -> None:
         """Forget the observation history and queued actions (call at every episode start)."""

@@ -14,6 +14,9 @@ n_action_steps: ${shape.n_action_steps}
 image_shape:
   - ${shape.image_height}
   - ${shape.image_width}
+# Action chunk frame: absolute (paper: EE poses in the world frame) or relative (positions
+# relative to the current EE position; see upp.policy.Policy).
+action_frame: absolute
 # Classifier-free guidance scale gamma (paper 5.0; 1.0 = plain conditional, one pass).
 cfg_scale: 5.0
 # Solver steps K; null = the objective's default (flow matching: Euler K=5 as in the paper; DDIM: 10).

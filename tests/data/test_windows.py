@@ -167,6 +167,21 @@ def test_task_filtering_and_stats_on_the_train_split_only(dataset, episodes, tmp
         PushDataModule(dataset, tasks=["pushing"])
 
 
+def test_relative_action_stats_cover_every_unpadded_window_step(dataset, episodes, tmp_path):
+    dm = datamodule(dataset, tmp_path)
+    rel = []  # brute force: a_{t+k} - q_t (positions) for every t, k < T_PRED with t + k in the episode
+    for ep in episodes:
+        a, q = ep.data[keys.ACTION].astype(np.float64), ep.data[keys.STATE].astype(np.float64)
+        for t in range(len(a)):
+            for k in range(min(T_PRED, len(a) - t)):
+                rel.append(np.r_[a[t + k, :3] - q[t, :3], a[t + k, 3:]])
+    rel = np.array(rel)
+    st = dm.stats[keys.ACTION_RELATIVE]
+    np.testing.assert_allclose(st["min"], rel.min(0), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(st["max"], rel.max(0), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(st["mean"], rel.mean(0), rtol=1e-5, atol=1e-6)
+
+
 def test_trains_on_a_dataset_written_by_lerobot(tmp_path):
     dm = datamodule(LEROBOT_FIXTURE, tmp_path, image_height=24, image_width=32)
     batch = next(iter(dm.train_dataloader()))

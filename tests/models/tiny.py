@@ -16,9 +16,11 @@ from upp.models.conditioning import GoalImageConditioner, NoConditioner, PromptC
 from upp.models.dit import DiT
 from upp.models.image_encoder import CameraEncoder
 from upp.models.lowdim_encoder import LowDimEncoder
+from upp.models.object_encoder import ObjectTokenEncoder
 from upp.models.obs_encoder import ObservationEncoder
 from upp.objectives import Diffusion, FlowMatching
 from upp.policy import Policy
+from upp.sim.config import CameraConfig
 
 HEIGHT, WIDTH = 48, 64
 CONDITIONERS = {"prompt": PromptConditioner, "goal_image": GoalImageConditioner, "none": NoConditioner}
@@ -44,11 +46,12 @@ def tiny_policy(
     """A few-thousand-parameter policy with stats from the synthetic dataset. ``randomize``
     replaces adaLN-Zero's zero init by random weights, so outputs depend on every input."""
     torch.manual_seed(0)
-    enc = (
-        CameraEncoder(SmallCNN((8, 16), groups=4), num_keypoints=4)
-        if encoder == "cnn"
-        else LowDimEncoder(32, 16)
-    )
+    encoders = {
+        "cnn": lambda: CameraEncoder(SmallCNN((8, 16), groups=4), num_keypoints=4),
+        "lowdim": lambda: LowDimEncoder(32, 16),
+        "objects": lambda: ObjectTokenEncoder(CameraConfig(), hidden_dim=32, out_dim=16),
+    }
+    enc = encoders[encoder]()
     obj = FlowMatching() if objective == "flow_matching" else Diffusion(sampler="ddim")
     policy = Policy(
         enc,

@@ -106,7 +106,7 @@ class PushDataModule(L.LightningDataModule):
         shape = dict(n_obs_steps=self.n_obs_steps, horizon=self.horizon)
         self.train_set = WindowDataset(columns, frames, table, train, **shape)
         self.val_set = WindowDataset(columns, frames, table, val, **shape) if len(val) else None
-        self._stats = normalization_stats(columns, table, train)
+        self._stats = normalization_stats(columns, table, train, self.horizon)
         counts = {t: int(np.sum(np.array(table.tasks)[train] == t)) for t in self.tasks}
         log.info(
             "%s: %d train episodes %s (%d windows), %d val episodes",

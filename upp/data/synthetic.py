@@ -15,6 +15,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from upp import keys
 from upp.data.sampler import EpochShuffleSampler, loader_generator
+from upp.normalize import relative_to_state, summary_stats
 from upp.prompt import TASKS, Prompt, task_index
 
 _WORKSPACE_X_M = (0.15, 0.45)
@@ -105,17 +106,15 @@ class SyntheticPushDataset(Dataset):
 
 
 def dataset_stats(dataset: Dataset, n: int = 256) -> dict[str, dict[str, torch.Tensor]]:
-    """min/max/mean/std over the first ``n`` samples for the low-dimensional keys."""
+    """min/max/mean/std over the first ``n`` samples for the low-dimensional keys, and the
+    chunk-relative actions (``keys.ACTION_RELATIVE``)."""
     samples = [dataset[i] for i in range(min(n, len(dataset)))]
-    stats: dict[str, dict[str, torch.Tensor]] = {}
-    for key in (keys.STATE, keys.ACTION, keys.ENV_STATE):
-        x = torch.cat([s[key].reshape(-1, s[key].shape[-1]) for s in samples]).double()
-        stats[key] = {
-            "min": x.min(0).values.float(),
-            "max": x.max(0).values.float(),
-            "mean": x.mean(0).float(),
-            "std": x.std(0).float(),
-        }
+    stats = {
+        key: summary_stats(torch.cat([s[key].reshape(-1, s[key].shape[-1]) for s in samples]))
+        for key in (keys.STATE, keys.ACTION, keys.ENV_STATE)
+    }
+    rel = [relative_to_state(s[keys.ACTION], s[keys.STATE][-1]) for s in samples]  # (T_pred, 7) each
+    stats[keys.ACTION_RELATIVE] = summary_stats(torch.cat(rel))
     return stats
 
 

@@ -27,6 +27,7 @@ from torch.utils.data import Dataset
 from upp import keys
 from upp.data.cache import FrameCache
 from upp.data.reader import DatasetError, LeRobotReader
+from upp.normalize import relative_to_state, summary_stats
 from upp.prompt import TASKS, Prompt
 
 LOW_DIM_KEYS: tuple[str, ...] = (keys.STATE, keys.ACTION, keys.ENV_STATE)
@@ -111,19 +112,24 @@ def split_episodes(
     return np.array(sorted(train), dtype=np.int64), np.array(sorted(val), dtype=np.int64)
 
 
-def normalization_stats(arrays: Mapping[str, np.ndarray], table: EpisodeTable, episodes: np.ndarray) -> dict:
+def normalization_stats(
+    arrays: Mapping[str, np.ndarray], table: EpisodeTable, episodes: np.ndarray, horizon: int | None = None
+) -> dict:
     """``{key: {min, max, mean, std}}`` (float32 tensors of shape (D,)) over every frame of
-    ``episodes``, for the low-dimensional keys."""
+    ``episodes``, for the low-dimensional keys; with ``horizon`` (T_pred) also
+    ``keys.ACTION_RELATIVE``: the chunk-relative actions of every window (un-padded steps only)."""
     rows = np.concatenate([np.arange(table.starts[e], table.starts[e] + table.lengths[e]) for e in episodes])
-    out = {}
-    for key in LOW_DIM_KEYS:
-        x = torch.from_numpy(np.asarray(arrays[key][rows], dtype=np.float64))
-        out[key] = {
-            "min": x.min(0).values.float(),
-            "max": x.max(0).values.float(),
-            "mean": x.mean(0).float(),
-            "std": x.std(0, correction=0).float(),
-        }
+    out = {key: summary_stats(torch.from_numpy(np.asarray(arrays[key][rows]))) for key in LOW_DIM_KEYS}
+    if horizon is not None:
+        state = torch.from_numpy(np.asarray(arrays[keys.STATE], dtype=np.float64))
+        action = torch.from_numpy(np.asarray(arrays[keys.ACTION], dtype=np.float64))
+        chunks = []
+        for e in episodes:
+            s, n = int(table.starts[e]), int(table.lengths[e])
+            for k in range(min(horizon, n)):  # a_{t+k} - q_t for every t with t + k inside the episode
+                now = state[s : s + n - k]
+                chunks.append(relative_to_state(action[s + k : s + n, None], now)[:, 0])
+        out[keys.ACTION_RELATIVE] = summary_stats(torch.cat(chunks))
     return out
 
 

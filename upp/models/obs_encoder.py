@@ -1,6 +1,11 @@
 """Observation encoder: one token per observation step, then a Transformer encoder over the T_obs
 tokens (paper, Network Architecture). Its outputs are the keys/values of the denoiser's
-cross-attention blocks."""
+cross-attention blocks.
+
+Perception may give one feature vector per step ``(B, T, F)`` (image keypoints) or a set of
+tokens per step ``(B, T, N, F)`` (one per object, ``upp.models.object_encoder``); then every
+(step, object) pair is a token and the output is ``(B, T * N, dim)``. The denoiser's
+cross-attention takes any number of tokens."""
 
 from __future__ import annotations
 
@@ -58,10 +63,18 @@ class ObservationEncoder(nn.Module):
         self.norm = nn.LayerNorm(dim)
 
     def forward(self, features: Tensor, state: Tensor, goal: Tensor) -> Tensor:
-        """features (B, T, F), state (B, T, 7), goal (B, G) -> tokens (B, T, dim)."""
+        """features (B, T, F) or (B, T, N, F), state (B, T, 7), goal (B, G) -> tokens (B, T [* N], dim)."""
+        if features.dim() not in (3, 4):
+            raise ValueError(f"features must be (B, T, F) or (B, T, N, F), got {tuple(features.shape)}")
         b, t = features.shape[:2]
         if t != self.n_obs_steps:
             raise ValueError(f"expected {self.n_obs_steps} observation steps, got {t}")
-        tokens = [features, state, goal[:, None, :].expand(b, t, goal.shape[-1])]
-        x = self.input_proj(torch.cat(tokens, dim=-1)) + self.step_embedding  # (B, T, dim)
-        return self.norm(self.transformer(x))
+        n = features.shape[2] if features.dim() == 4 else 1
+        features = features.reshape(b, t, n, features.shape[-1])
+        per_token = [
+            features,
+            state[:, :, None, :].expand(b, t, n, state.shape[-1]),
+            goal[:, None, None, :].expand(b, t, n, goal.shape[-1]),
+        ]
+        x = self.input_proj(torch.cat(per_token, dim=-1)) + self.step_embedding[:, :, None, :]
+        return self.norm(self.transformer(x.reshape(b, t * n, self.dim)))  # (B, T * N, dim)

@@ -1,0 +1,9 @@
+# Object poses as one token per object, projected into the table-camera image so that they share
+# the prompt's frame (upp.models.object_encoder). The calibration is the env's table camera.
+_target_: upp.models.object_encoder.ObjectTokenEncoder
+camera: ${env.table_camera}
+workspace_x_m: ${env.workspace_x_m}
+workspace_y_m: ${env.workspace_y_m}
+point_height_m: 0.03
+hidden_dim: 128
+out_dim: 128

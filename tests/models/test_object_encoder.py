@@ -1,0 +1,73 @@
+"""Object tokens: projection into the prompt's image frame, symmetry, empty slots, set structure."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from upp import keys
+from upp.models.object_encoder import OBJECT_TOKEN_FEATURES, ObjectTokenEncoder
+from upp.models.obs_encoder import ObservationEncoder
+from upp.sim.camera import world_camera
+from upp.sim.config import CameraConfig
+
+
+def env_state(poses: list[tuple[float, float, float]], batch: int = 1, steps: int = 2) -> torch.Tensor:
+    """(batch, steps, MAX_OBJECTS * 4) with ``poses`` in the first slots, the rest empty."""
+    out = torch.zeros(keys.MAX_OBJECTS, keys.OBJECT_FEATURES)
+    for i, (x, y, th) in enumerate(poses):
+        out[i] = torch.tensor([x, y, th, 1.0])
+    return out.reshape(1, 1, -1).expand(batch, steps, -1).clone()
+
+
+def test_projection_matches_the_simulator_camera_at_any_resolution():
+    cam_cfg = CameraConfig()
+    enc = ObjectTokenEncoder(cam_cfg, point_height_m=0.03)
+    rng = np.random.default_rng(0)
+    xy = np.c_[rng.uniform(0.15, 0.45, 50), rng.uniform(-0.3, 0.3, 50)]
+    for w, h in ((320, 240), (128, 96)):
+        ref = world_camera(cam_cfg, w, h).project(np.c_[xy, np.full(50, 0.03)]) / [w, h]
+        got = enc.project(torch.tensor(xy, dtype=torch.float32)).numpy()
+        np.testing.assert_allclose(got, ref, atol=1e-5)
+
+
+def test_features_are_symmetric_mod_pi_and_empty_slots_are_zero():
+    enc = ObjectTokenEncoder(CameraConfig())
+    a = enc.object_features(env_state([(0.3, 0.1, 0.4), (0.2, -0.1, -1.2)]))
+    b = enc.object_features(env_state([(0.3, 0.1, 0.4 + math.pi), (0.2, -0.1, -1.2 - math.pi)]))
+    assert a.shape == (1, 2, keys.MAX_OBJECTS, OBJECT_TOKEN_FEATURES)
+    torch.testing.assert_close(a, b, atol=1e-5, rtol=0)
+    assert torch.all(a[..., 2:, :] == 0) and torch.all(a[..., :2, 0] == 1)
+    # x, y scale the workspace to [-1, 1]: its corner (0.45, 0.30) maps to (1, 1).
+    c = enc.object_features(env_state([(0.45, 0.30, 0.0)]))
+    torch.testing.assert_close(c[0, 0, 0, 1:3], torch.ones(2))
+
+
+def test_object_tokens_are_a_set_for_the_observation_encoder():
+    torch.manual_seed(0)
+    enc = ObjectTokenEncoder(CameraConfig(), hidden_dim=16, out_dim=8)
+    obs = ObservationEncoder(feature_dim=8, state_dim=7, goal_dim=8, n_obs_steps=2, dim=16, num_heads=2)
+    poses = [(0.3, 0.1, 0.4), (0.2, -0.1, -1.2), (0.4, 0.2, 0.0)]
+    state, goal = torch.randn(1, 2, 7), torch.randn(1, 8)
+    feats = enc({keys.ENV_STATE: env_state(poses)})
+    assert feats.shape == (1, 2, keys.MAX_OBJECTS, 8)
+    tokens = obs(feats, state, goal)  # (B, T * N, D)
+    assert tokens.shape == (1, 2 * keys.MAX_OBJECTS, 16)
+    # Reordering the object slots reorders the tokens and nothing else (no slot order to learn).
+    perm = [2, 0, 1]
+    swapped = obs(enc({keys.ENV_STATE: env_state([poses[i] for i in perm])}), state, goal)
+    t = tokens.reshape(1, 2, keys.MAX_OBJECTS, 16)
+    s = swapped.reshape(1, 2, keys.MAX_OBJECTS, 16)
+    torch.testing.assert_close(s[:, :, :3], t[:, :, perm], atol=1e-5, rtol=1e-5)
+
+
+def test_bad_calibration_and_inputs_are_clear_errors():
+    with pytest.raises(KeyError, match="missing"):
+        ObjectTokenEncoder({"pos_m": [0.5, 0.3, 0.4]})
+    with pytest.raises(ValueError, match="workspace bounds"):
+        ObjectTokenEncoder(CameraConfig(), workspace_x_m=(0.4, 0.1))
+    with pytest.raises(ValueError, match="features"):
+        ObjectTokenEncoder(CameraConfig()).object_features(torch.zeros(1, 2, 20))

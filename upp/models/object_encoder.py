@@ -1,0 +1,155 @@
+"""Object tokens from object poses, in the frame of the prompt: the low-dimensional counterpart of
+the image encoder's spatial-softmax keypoints.
+
+Why: the prompt gives pixels on the table-camera image, the environment state gives object poses
+on the table. The image policy compares the two for free, because its keypoints are image
+coordinates too. A low-dimensional policy fed raw world poses must instead learn the camera
+projection from the prompts of a few hundred demonstrations before it can even tell which object
+was clicked, and in practice it does not: it reaches *a* block and hovers (README, "Choosing the
+cpu preset"). This encoder projects every object's top-face centre through the table camera's
+calibration into normalized image coordinates (the goal vector's frame, ``upp.prompt``), so
+"which object is under u1" becomes a comparison of two numbers in one token.
+
+One token per object and observation step (not one flat vector per step): the observation
+encoder concatenates q_t and the goal g onto every token, so each token holds the clicked pixels
+and its own object's projection side by side, and the denoiser's cross-attention can pick the
+prompted object. The set has no slot order to learn (no slot embedding); empty slots are
+all-zero features with ``present = 0``.
+
+Per-object features (7): present, x and y scaled to [-1, 1] over the workspace, cos 2 theta and
+sin 2 theta (a cuboid is symmetric modulo pi, so 2 theta is its continuous orientation), and the
+projected (u / W, v / H).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from upp import keys
+from upp.sim.camera import look_at_rotation
+
+OBJECT_TOKEN_FEATURES = 7
+
+
+class ObjectTokenEncoder(nn.Module):
+    """``ENV_STATE`` in robot units ``(B, T, MAX_OBJECTS * 4)`` -> tokens ``(B, T, MAX_OBJECTS, out_dim)``.
+
+    Args:
+        camera: the table camera's calibration, the same fields as ``upp.sim.config.CameraConfig``:
+            ``pos_m``, ``lookat_m``, ``up`` (extrinsics, world frame), ``fx_px``, ``fy_px``,
+            ``cx_px``, ``cy_px`` at ``ref_width_px`` x ``ref_height_px`` (intrinsics). The conf
+            reads them from ``env.table_camera``; on a real rig, give its calibration.
+        workspace_x_m, workspace_y_m: (lo, hi) table region mapped to [-1, 1].
+        point_height_m: height of the projected point (a block's top face, where people click).
+        hidden_dim, out_dim: the per-object MLP.
+    """
+
+    image_encoder = None  # no images: no shared backbone for goal images
+    normalizes_env_state = False  # reads object poses in robot units (the policy leaves them raw)
+
+    def __init__(
+        self,
+        camera: Mapping[str, object] | object,
+        workspace_x_m: Sequence[float] = (0.15, 0.45),
+        workspace_y_m: Sequence[float] = (-0.30, 0.30),
+        point_height_m: float = 0.03,
+        hidden_dim: int = 128,
+        out_dim: int = 128,
+    ) -> None:
+        super().__init__()
+        if min(hidden_dim, out_dim) <= 0:
+            raise ValueError(f"hidden_dim and out_dim must be positive, got {(hidden_dim, out_dim)}")
+        bounds = np.array([workspace_x_m, workspace_y_m], dtype=np.float64)  # (2, 2)
+        if bounds.shape != (2, 2) or not np.all(bounds[:, 1] > bounds[:, 0]):
+            raise ValueError(
+                f"workspace bounds must be (lo, hi) with hi > lo, got x={workspace_x_m}, y={workspace_y_m}"
+            )
+        if dataclasses.is_dataclass(camera):  # an instantiated upp.sim.config.CameraConfig
+            camera = dataclasses.asdict(camera)
+        if not isinstance(camera, Mapping):
+            raise TypeError(f"camera must be a mapping or a CameraConfig, got {type(camera).__name__}")
+        need = (
+            "pos_m",
+            "lookat_m",
+            "up",
+            "fx_px",
+            "fy_px",
+            "cx_px",
+            "cy_px",
+            "ref_width_px",
+            "ref_height_px",
+        )
+        missing = [k for k in need if k not in camera]
+        if missing:
+            raise KeyError(f"camera calibration is missing {missing}; got {sorted(camera)}")
+        rot = look_at_rotation(
+            np.asarray(camera["pos_m"], dtype=np.float64),
+            np.asarray(camera["lookat_m"], dtype=np.float64),
+            np.asarray(camera["up"], dtype=np.float64),
+        )  # (3, 3) columns: camera right, down, forward in the world
+        w, h = float(camera["ref_width_px"]), float(camera["ref_height_px"])
+        # Normalized pinhole: u / W = (fx / W) x_c / z_c + cx / W (resolution independent).
+        focal = [float(camera["fx_px"]) / w, float(camera["fy_px"]) / h]
+        centre = [float(camera["cx_px"]) / w, float(camera["cy_px"]) / h]
+        self.register_buffer("rot_cam_to_world", torch.tensor(rot, dtype=torch.float32))
+        self.register_buffer("camera_pos_m", torch.tensor(camera["pos_m"], dtype=torch.float32))
+        self.register_buffer("focal", torch.tensor(focal, dtype=torch.float32))  # (2,)
+        self.register_buffer("centre", torch.tensor(centre, dtype=torch.float32))  # (2,)
+        self.register_buffer("ws_mid", torch.tensor(bounds.mean(1), dtype=torch.float32))  # (2,)
+        self.register_buffer("ws_half", torch.tensor((bounds[:, 1] - bounds[:, 0]) / 2, dtype=torch.float32))
+        self.point_height_m = float(point_height_m)
+        self._out_dim = out_dim
+        self.mlp = nn.Sequential(
+            nn.Linear(OBJECT_TOKEN_FEATURES, hidden_dim),
+            nn.GELU(),
+            nn.Linear(hidden_dim, hidden_dim),
+            nn.GELU(),
+            nn.Linear(hidden_dim, out_dim),
+            nn.LayerNorm(out_dim),
+        )
+
+    @property
+    def input_keys(self) -> tuple[str, ...]:
+        return (keys.ENV_STATE,)
+
+    @property
+    def out_dim(self) -> int:
+        return self._out_dim
+
+    @property
+    def tokens_per_step(self) -> int:
+        return keys.MAX_OBJECTS
+
+    def project(self, xy_m: Tensor) -> Tensor:
+        """Normalized image coordinates (..., 2) of table points ``xy_m`` (..., 2) at ``point_height_m``."""
+        z = torch.full_like(xy_m[..., :1], self.point_height_m)
+        cam = (torch.cat([xy_m, z], dim=-1) - self.camera_pos_m) @ self.rot_cam_to_world  # (..., 3)
+        depth = cam[..., 2:].clamp_min(1e-3)  # table points are always in front of the camera
+        return self.focal * cam[..., :2] / depth + self.centre
+
+    def object_features(self, env_state: Tensor) -> Tensor:
+        """(B, T, MAX_OBJECTS * 4) poses in robot units -> (B, T, MAX_OBJECTS, 7) features."""
+        b, t, d = env_state.shape
+        if d != keys.ENV_STATE_DIM:
+            raise ValueError(f"{keys.ENV_STATE!r} must have {keys.ENV_STATE_DIM} features, got {d}")
+        obj = env_state.reshape(b, t, keys.MAX_OBJECTS, keys.OBJECT_FEATURES)
+        xy, theta, present = obj[..., :2], obj[..., 2:3], obj[..., 3:4]
+        feats = torch.cat(
+            [
+                present,
+                (xy - self.ws_mid) / self.ws_half,
+                torch.cos(2 * theta),
+                torch.sin(2 * theta),
+                self.project(xy),
+            ],
+            dim=-1,
+        )
+        return feats * present  # empty slots: all zeros
+
+    def forward(self, batch: Mapping[str, Tensor]) -> Tensor:
+        return self.mlp(self.object_features(batch[keys.ENV_STATE].float()))  # (B, T, N, out_dim)

@@ -5,14 +5,18 @@
 - ``codec``: libsvtav1 vs h264 on the same frames (encode and decode frames/s, PSNR, bytes/frame);
   h264 both at LeRobot's crf 30 and at crf 20, about AV1's quality at crf 30;
 - ``cache``: decoding the dataset once into the frame cache (frames/s per camera);
-- ``reader``: samples/s of the cached window reader at 240x320 (T_obs=2, T_pred=16, batch 32), with
-  ``--workers`` DataLoader workers (default 1; target >= 2000 samples/s), and in the main process;
-  the machine's load average is reported because other jobs share the CPUs.
+- ``reader``: samples/s of the cached window reader at 240x320 (T_obs=2, T_pred=16, batch 32), in
+  the main process (0 workers) and for each count of ``--workers`` DataLoader workers (default 1;
+  target >= 2000 samples/s with one). The consumer reads one byte of every 4 kB page of each image
+  (as a copy to the GPU or a model would), so the cost of mapping the pages counts. Each figure
+  comes with the load average over its run, since other jobs share the CPUs.
 
 Frames come from the MuJoCo PushEnv (a sweeping end-effector in sampled scenes) so that video sizes
-are realistic; ``--source synthetic`` uses drifting stripes instead.
+are realistic; ``--source synthetic`` uses drifting stripes instead. ``--only reader --dataset PATH``
+times only the reader, on an existing dataset (e.g. one kept with ``--keep``).
 
-    python scripts/bench_data.py [--episodes 12] [--length 80] [--workers 1] [--source sim]
+    python scripts/bench_data.py [--episodes 12] [--length 80] [--workers 1 2] [--source sim]
+    python scripts/bench_data.py --only reader --dataset outputs/bench_ds --workers 1 2 --repeats 3
 """
 
 from __future__ import annotations
@@ -124,6 +128,18 @@ def bench_codecs(frames: np.ndarray, tmp: Path) -> dict:
     return out
 
 
+IMAGE_KEYS = (*keys.CAMERAS, keys.GOAL_IMAGE)
+PAGE_BYTES = 4096
+
+
+def consume(batch: dict[str, torch.Tensor]) -> int:
+    """Reads one byte per page of every image (mapping each page, as any real consumer must);
+    returns the batch size."""
+    for key in IMAGE_KEYS:
+        batch[key].view(-1)[::PAGE_BYTES].sum()
+    return batch[keys.ACTION].shape[0]
+
+
 def bench_reader(root: Path, cache_root: Path, workers: int, batches: int) -> dict:
     dm = PushDataModule(
         root,
@@ -148,24 +164,48 @@ def bench_reader(root: Path, cache_root: Path, workers: int, batches: int) -> di
         except StopIteration:
             it = iter(loader)
             batch = next(it)
-        n += batch[keys.ACTION].shape[0]
+        n += consume(batch)
+        del batch  # hand the buffers back before the next batch, as a training step does
     dt = time.perf_counter() - t0
-    return {"workers": workers, "batch_size": 32, "samples_per_s": round(n / dt, 1), "batches": batches}
+    return {
+        "workers": workers,
+        "batch_size": 32,
+        "samples_per_s": round(n / dt, 1),
+        "batches": batches,
+        "load_average_1min": round(os.getloadavg()[0], 2),
+    }
+
+
+def bench_readers(root: Path, cache_root: Path, workers: list[int], batches: int, repeats: int) -> list:
+    """``bench_reader`` for 0 workers and each of ``workers``, interleaved ``repeats`` times (so that a
+    burst of load from other jobs hits every setting alike)."""
+    return [bench_reader(root, cache_root, w, batches) for _ in range(repeats) for w in sorted({0, *workers})]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=12)
     parser.add_argument("--length", type=int, default=80)
-    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--workers", type=int, nargs="+", default=[1])
     parser.add_argument("--batches", type=int, default=200)
+    parser.add_argument("--repeats", type=int, default=1, help="reader runs per worker count")
     parser.add_argument("--source", choices=("sim", "synthetic"), default="sim")
     parser.add_argument("--keep", type=Path, default=None, help="write the dataset here and keep it")
+    parser.add_argument("--only", choices=("all", "reader"), default="all")
+    parser.add_argument("--dataset", type=Path, default=None, help="existing dataset for --only reader")
     args = parser.parse_args()
     torch.set_num_threads(1)
+    if (args.only == "reader") != (args.dataset is not None):
+        parser.error("--only reader and --dataset PATH go together")
+    if min(args.workers) < 0 or args.batches < 1 or args.repeats < 1:
+        parser.error("--workers must be >= 0, --batches and --repeats >= 1")
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_data_"))
     try:
+        if args.only == "reader":
+            readers = bench_readers(args.dataset, tmp / "cache", args.workers, args.batches, args.repeats)
+            print(json.dumps({"reader": readers, "cpu_count": os.cpu_count()}, indent=2))
+            return
         make = sim_episode if args.source == "sim" else synthetic_episode
         t0 = time.perf_counter()
         episodes = [make(s, args.length) for s in range(args.episodes)]
@@ -196,8 +236,7 @@ def main() -> None:
             },
             "codec": bench_codecs(episodes[0].data[keys.IMAGE_TABLE], tmp),
             "cache": {"decode_frames_per_s_per_camera": round(frames / t_cache, 1)},
-            "reader": bench_reader(root, tmp / "cache", args.workers, args.batches),
-            "reader_in_process": bench_reader(root, tmp / "cache", 0, args.batches),
+            "reader": bench_readers(root, tmp / "cache", args.workers, args.batches, args.repeats),
             "torch_threads": torch.get_num_threads(),
             "cpu_count": os.cpu_count(),
             "load_average_1min": round(os.getloadavg()[0], 2),

@@ -11,14 +11,20 @@ A sample is a frame ``t`` of an episode of length ``L`` (every frame is a sample
   last table frame; ``TASK_INDEX`` indexes ``upp.prompt.TASKS``.
 
 Batches are gathered with one fancy-indexed read per key (:meth:`WindowDataset.__getitems__`), so a
-DataLoader should use :func:`collate_batch` as its ``collate_fn``.
+DataLoader should use :func:`collate_batch` as its ``collate_fn``. The images of a batch are the
+only large copy: they are written once, into reused buffers (:class:`BufferPool` in the main
+process, :class:`SharedBufferRing` in a DataLoader worker, whose shared memory the main process
+maps without copying), and a buffer is reused only once nothing references its last batch.
 """
 
 from __future__ import annotations
 
+import os
 import sys
+import weakref
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import torch
@@ -169,20 +175,35 @@ class WindowDataset(Dataset):
         lengths = table.lengths[self.episodes]
         self._sample_episode = np.repeat(self.episodes, lengths)  # (M,)
         self._sample_t = np.concatenate([np.arange(n) for n in lengths])  # (M,)
-        self._pool = BufferPool()
+        self._pool = BufferPool()  # main process
+        self._ring: SharedBufferRing | None = None  # DataLoader worker, made in the worker
 
     def __getstate__(self) -> dict:
-        return {**self.__dict__, "_pool": BufferPool()}  # buffers stay with their process
+        return {**self.__dict__, "_pool": BufferPool(), "_ring": None}  # buffers stay with their process
 
     def __len__(self) -> int:
         return len(self._sample_t)
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
-        batch = self.__getitems__([i])
+        batch = self._batch([i], FRESH_BUFFERS)
         return {k: v[0] for k, v in batch.items()}
 
-    def __getitems__(self, indices: Sequence[int]) -> dict[str, torch.Tensor]:
-        """A whole batch at once (the DataLoader calls this with a batch's indices)."""
+    def __getitems__(self, indices: Sequence[int]) -> dict[str, torch.Tensor | LeasedFrames]:
+        """A whole batch at once (the DataLoader calls this with a batch's indices).
+
+        In the main process the images land in reused buffers (:class:`BufferPool`); in a
+        DataLoader worker they land in the worker's :class:`SharedBufferRing` and are returned as
+        :class:`LeasedFrames`, which reach the main process as plain tensors."""
+        return self._batch(indices, self._image_buffers())
+
+    def _image_buffers(self) -> ImageBuffers:
+        if torch.utils.data.get_worker_info() is None:
+            return self._pool
+        if self._ring is None or self._ring.pid != os.getpid():  # a forked worker gets its own
+            self._ring = SharedBufferRing()
+        return self._ring
+
+    def _batch(self, indices: Sequence[int], buffers: ImageBuffers) -> dict:
         idx = np.asarray(indices, dtype=np.int64)
         if idx.size and (idx.min() < -len(self) or idx.max() >= len(self)):
             raise IndexError(f"sample index out of range [0, {len(self)}): {idx.tolist()[:8]}")
@@ -196,31 +217,50 @@ class WindowDataset(Dataset):
         act_rows = start[:, None] + np.minimum(act_t, length[:, None] - 1)
         last_rows = start + length - 1  # (B,) the goal image
         b, t_obs = len(idx), self.n_obs_steps
-        # The gather is the only copy of the frames (see BufferPool and _gather).
-        pool = self._pool if torch.utils.data.get_worker_info() is None else None
-        out: dict[str, torch.Tensor] = {}
-        for cam in keys.CAMERAS:
-            cache = self.frames[cam]
-            out[cam] = _gather(cache.array, np.ravel(obs_rows), (b, t_obs, *cache.shape[1:]), pool)
-        table = self.frames[keys.IMAGE_TABLE]
-        out[keys.GOAL_IMAGE] = _gather(table.array, last_rows, (b, *table.shape[1:]), pool)  # (B, 3, H, W)
+        out: dict = {}
+        for cam in keys.CAMERAS:  # (B, T_obs, 3, H, W)
+            out[cam] = _gather(self.frames[cam], np.ravel(obs_rows), (b, t_obs), buffers)
+        out[keys.GOAL_IMAGE] = _gather(
+            self.frames[keys.IMAGE_TABLE], last_rows, (b,), buffers
+        )  # (B, 3, H, W)
         out[keys.STATE] = torch.from_numpy(self.arrays[keys.STATE][obs_rows])  # (B, T_obs, 7)
         out[keys.ENV_STATE] = torch.from_numpy(self.arrays[keys.ENV_STATE][obs_rows])  # (B, T_obs, E)
         out[keys.GOAL] = torch.from_numpy(self.table.goals[ep])  # (B, 8)
         out[keys.ACTION] = torch.from_numpy(self.arrays[keys.ACTION][act_rows])  # (B, T_pred, 7)
         out[keys.ACTION_IS_PAD] = torch.from_numpy(act_pad)  # (B, T_pred)
         out[keys.TASK_INDEX] = torch.from_numpy(self.table.task_indices[ep])  # (B,)
+        if isinstance(buffers, SharedBufferRing):
+            return {k: SentByValue(v) if isinstance(v, torch.Tensor) else v for k, v in out.items()}
         return out
 
 
+class ImageBuffers(Protocol):
+    """Where a batch's images are written (see :func:`_gather`)."""
+
+    def take(self, shape: tuple[int, ...]) -> tuple[torch.Tensor, torch.Tensor | LeasedFrames]:
+        """A uint8 tensor of ``shape`` to write into, and the value the batch holds for it."""
+        ...
+
+
+class FreshBuffers:
+    """New memory for every batch (single samples: ``WindowDataset.__getitem__``)."""
+
+    def take(self, shape: tuple[int, ...]) -> tuple[torch.Tensor, torch.Tensor]:
+        out = torch.empty(shape, dtype=torch.uint8)
+        return out, out
+
+
+FRESH_BUFFERS = FreshBuffers()
+
+
 class BufferPool:
-    """Image batch buffers reused once nothing references them any more.
+    """Image batch buffers of the main process, reused once nothing references them any more.
 
     Why: writing into fresh memory costs a page fault per 4 kB, about half the time of a batch
     gather; reusing a buffer avoids it. A buffer is handed out again only when its CPython
     reference count shows that no tensor, view or storage made from it is alive (a tensor made by
     ``torch.from_numpy`` holds a reference to the array), so a caller never sees its batch
-    overwritten. Used in the main process only: a DataLoader worker's batches go to shared memory.
+    overwritten.
     """
 
     def __init__(self, per_shape: int = 6) -> None:
@@ -237,20 +277,109 @@ class BufferPool:
             pool.append(buf)
         return buf
 
+    def take(self, shape: tuple[int, ...]) -> tuple[torch.Tensor, torch.Tensor]:
+        out = torch.from_numpy(self.get(shape))
+        return out, out
+
+
+class SharedBufferRing:
+    """Shared-memory image buffers of one DataLoader worker, reused once the main process has
+    dropped every tensor made from them.
+
+    Why: a worker's batch must be in shared memory to reach the main process without a copy, and
+    fresh shared memory costs a page fault (and the kernel zeroing a page) per 4 kB, three quarters
+    of a batch's time in the worker. A buffer handed to the main process is leased: its flag in a
+    small shared array is 1 until the main process's last tensor over it is freed, when a finalizer
+    there (:func:`_lease`) sets it back to 0. The worker writes only into buffers whose flag is 0,
+    so a batch is never overwritten while referenced; when all ``per_shape`` buffers of a shape are
+    out (a consumer holding many batches), it uses fresh shared memory, so it never waits.
+    The flag goes 0 -> 1 only in the worker and 1 -> 0 only in the main process, after the worker
+    sent the batch through a pipe (a system call, so the worker's image writes are visible first).
+    """
+
+    def __init__(self, per_shape: int = 8, capacity: int = 64) -> None:
+        self.per_shape, self.pid = per_shape, os.getpid()
+        self.flags = torch.zeros(capacity, dtype=torch.uint8).share_memory_()  # (capacity,) 1 = leased
+        self._flags = self.flags.numpy()  # the same memory, for fast scalar access
+        self._buffers: list[torch.Tensor] = []  # slot -> shared uint8 tensor
+        self._slots: dict[tuple[int, ...], list[int]] = {}  # shape -> its slots
+
+    def take(self, shape: tuple[int, ...]) -> tuple[torch.Tensor, torch.Tensor | LeasedFrames]:
+        slots = self._slots.setdefault(tuple(shape), [])
+        free = [s for s in slots if self._flags[s] == 0]
+        if free:
+            slot = free[0]
+        elif len(slots) < self.per_shape and len(self._buffers) < len(self.flags):
+            slot = len(self._buffers)
+            self._buffers.append(_new_shared(shape))
+            slots.append(slot)
+        else:
+            out = _new_shared(shape)
+            return out, out
+        self._flags[slot] = 1
+        out = self._buffers[slot]
+        return out, LeasedFrames(out, self.flags, slot)
+
+
+class LeasedFrames:
+    """A worker's batch images in slot ``slot`` of its :class:`SharedBufferRing`. Pickled to the
+    main process (by the DataLoader) it becomes a plain uint8 tensor over the same shared memory,
+    whose release hands the slot back to the worker."""
+
+    __slots__ = ("flags", "slot", "tensor")
+
+    def __init__(self, tensor: torch.Tensor, flags: torch.Tensor, slot: int) -> None:
+        self.tensor, self.flags, self.slot = tensor, flags, slot
+
+    def __reduce__(self) -> tuple:
+        return _lease, (self.tensor, self.flags, self.slot)
+
+
+class SentByValue:
+    """A small tensor that a worker sends as bytes in the pickle. Why: the DataLoader would move it
+    into new shared memory and pass a file descriptor (over a socket) per tensor, which costs more
+    than the bytes for tensors of a few kB."""
+
+    __slots__ = ("tensor",)
+
+    def __init__(self, tensor: torch.Tensor) -> None:
+        self.tensor = tensor
+
+    def __reduce__(self) -> tuple:
+        return torch.from_numpy, (self.tensor.numpy(),)
+
+
+def _lease(tensor: torch.Tensor, flags: torch.Tensor, slot: int) -> torch.Tensor:
+    """Unpickling :class:`LeasedFrames`: ``tensor`` as a tensor that holds the numpy array below
+    it (``torch.from_numpy``), so that the array dies with the last tensor, view or storage made
+    from it; its finalizer then marks the slot free. The finalizer acts only in the process that
+    unpickled the batch (not in a forked child, not at exit)."""
+    array = tensor.numpy()
+    out = torch.from_numpy(array)
+    weakref.finalize(array, _hand_back, flags, slot, os.getpid()).atexit = False
+    return out
+
+
+def _new_shared(shape: tuple[int, ...]) -> torch.Tensor:
+    """An uninitialized uint8 tensor in shared memory (no copy, unlike ``share_memory_``)."""
+    storage = torch.UntypedStorage._new_shared(int(np.prod(shape)))
+    return torch.empty(0, dtype=torch.uint8).set_(storage).view(shape)
+
+
+def _hand_back(flags: torch.Tensor, slot: int, pid: int) -> None:
+    if os.getpid() == pid:
+        flags[slot] = 0
+
 
 def _gather(
-    frames: np.ndarray, rows: np.ndarray, shape: tuple[int, ...], pool: BufferPool | None
-) -> torch.Tensor:
-    """``frames[rows]`` (uint8) reshaped to ``shape``, written straight into the output tensor:
-    a pooled buffer in the main process, new shared memory in a DataLoader worker (``pool`` None;
-    then handing the batch to the main process copies nothing)."""
-    if pool is None:
-        storage = torch.UntypedStorage._new_shared(int(np.prod(shape)))
-        out = torch.empty(0, dtype=torch.uint8).set_(storage).view(shape)
-    else:
-        out = torch.from_numpy(pool.get(shape))
-    np.take(frames, rows, axis=0, out=out.numpy().reshape(len(rows), *frames.shape[1:]))
-    return out
+    cache: FrameCache, rows: np.ndarray, lead: tuple[int, ...], buffers: ImageBuffers
+) -> torch.Tensor | LeasedFrames:
+    """``cache[rows]`` (uint8) shaped ``(*lead, 3, H, W)``, written straight into a buffer from
+    ``buffers``: the only copy of the frames. ``mode="clip"`` because numpy buffers the output of a
+    ``take`` with ``mode="raise"`` (a second copy, double the time); ``rows`` are in range."""
+    out, value = buffers.take((*lead, *cache.shape[1:]))
+    np.take(cache.array, rows, axis=0, out=out.numpy().reshape(len(rows), *cache.shape[1:]), mode="clip")
+    return value
 
 
 def collate_batch(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:

@@ -20,6 +20,7 @@ maps without copying), and a buffer is reused only once nothing references its l
 from __future__ import annotations
 
 import os
+import secrets
 import sys
 import weakref
 from collections.abc import Mapping, Sequence
@@ -288,21 +289,28 @@ class SharedBufferRing:
 
     Why: a worker's batch must be in shared memory to reach the main process without a copy, and
     fresh shared memory costs a page fault (and the kernel zeroing a page) per 4 kB, three quarters
-    of a batch's time in the worker. A buffer handed to the main process is leased: its flag in a
-    small shared array is 1 until the main process's last tensor over it is freed, when a finalizer
-    there (:func:`_lease`) sets it back to 0. The worker writes only into buffers whose flag is 0,
-    so a batch is never overwritten while referenced; when all ``per_shape`` buffers of a shape are
-    out (a consumer holding many batches), it uses fresh shared memory, so it never waits.
-    The flag goes 0 -> 1 only in the worker and 1 -> 0 only in the main process, after the worker
-    sent the batch through a pipe (a system call, so the worker's image writes are visible first).
+    of a batch's time in the worker; passing its file descriptor and mapping it in the main
+    process costs as much again. So each buffer (slot) is created once, its storage reaches the
+    main process once (which keeps it mapped, :data:`_MAPPED`), and later batches name only the
+    slot.
+
+    Hand-back: a slot given to the main process is leased, its flag in a small shared array is 1,
+    until the main process's last tensor over it is freed; a finalizer there (:func:`_lease`) then
+    sets it back to 0. The worker writes only into slots whose flag is 0, so a batch is never
+    overwritten while referenced; when all ``per_shape`` slots of a shape are out (a consumer
+    holding many batches) it uses fresh shared memory, so it never waits. The flag goes 0 -> 1
+    only in the worker and 1 -> 0 only in the main process, which got the batch through a pipe
+    after the worker wrote it (a system call: the image writes are visible first).
     """
 
-    def __init__(self, per_shape: int = 8, capacity: int = 64) -> None:
+    def __init__(self, per_shape: int = 12, capacity: int = 64) -> None:
         self.per_shape, self.pid = per_shape, os.getpid()
+        self.token = (self.pid, secrets.token_hex(8))  # names this ring in the main process
         self.flags = torch.zeros(capacity, dtype=torch.uint8).share_memory_()  # (capacity,) 1 = leased
         self._flags = self.flags.numpy()  # the same memory, for fast scalar access
         self._buffers: list[torch.Tensor] = []  # slot -> shared uint8 tensor
         self._slots: dict[tuple[int, ...], list[int]] = {}  # shape -> its slots
+        self._sent: set[int] = set()  # slots whose storage the main process has been sent
 
     def take(self, shape: tuple[int, ...]) -> tuple[torch.Tensor, torch.Tensor | LeasedFrames]:
         slots = self._slots.setdefault(tuple(shape), [])
@@ -317,8 +325,15 @@ class SharedBufferRing:
             out = _new_shared(shape)
             return out, out
         self._flags[slot] = 1
-        out = self._buffers[slot]
-        return out, LeasedFrames(out, self.flags, slot)
+        return self._buffers[slot], LeasedFrames(self, slot)
+
+    def lease_args(self, slot: int) -> tuple:
+        """What a lease of ``slot`` pickles into: the storages only the first time (pickling runs
+        in the worker's queue thread, in the order the main process unpickles)."""
+        if slot in self._sent:
+            return (self.token, slot, None, None)
+        self._sent.add(slot)
+        return (self.token, slot, self._buffers[slot], self.flags)
 
 
 class LeasedFrames:
@@ -326,13 +341,18 @@ class LeasedFrames:
     main process (by the DataLoader) it becomes a plain uint8 tensor over the same shared memory,
     whose release hands the slot back to the worker."""
 
-    __slots__ = ("flags", "slot", "tensor")
+    __slots__ = ("ring", "slot")
 
-    def __init__(self, tensor: torch.Tensor, flags: torch.Tensor, slot: int) -> None:
-        self.tensor, self.flags, self.slot = tensor, flags, slot
+    def __init__(self, ring: SharedBufferRing, slot: int) -> None:
+        self.ring, self.slot = ring, slot
+
+    @property
+    def tensor(self) -> torch.Tensor:
+        """The images, for code that reads the batch inside the worker."""
+        return self.ring._buffers[self.slot]
 
     def __reduce__(self) -> tuple:
-        return _lease, (self.tensor, self.flags, self.slot)
+        return _lease, self.ring.lease_args(self.slot)
 
 
 class SentByValue:
@@ -349,15 +369,39 @@ class SentByValue:
         return torch.from_numpy, (self.tensor.numpy(),)
 
 
-def _lease(tensor: torch.Tensor, flags: torch.Tensor, slot: int) -> torch.Tensor:
-    """Unpickling :class:`LeasedFrames`: ``tensor`` as a tensor that holds the numpy array below
-    it (``torch.from_numpy``), so that the array dies with the last tensor, view or storage made
-    from it; its finalizer then marks the slot free. The finalizer acts only in the process that
-    unpickled the batch (not in a forked child, not at exit)."""
-    array = tensor.numpy()
+# Main process: ring token -> (flags, slot -> mapped tensor) of the worker rings that sent batches.
+_MAPPED: dict[tuple[int, str], tuple[torch.Tensor, dict[int, torch.Tensor]]] = {}
+
+
+def _lease(
+    token: tuple[int, str], slot: int, tensor: torch.Tensor | None, flags: torch.Tensor | None
+) -> torch.Tensor:
+    """Unpickling :class:`LeasedFrames` in the main process: slot ``slot`` of ring ``token`` (its
+    storage and the ring's flags come with the slot's first lease, and stay mapped) as a tensor
+    that holds a numpy array over the slot (``torch.from_numpy``), so that the array dies with the
+    last tensor, view or storage made from it; its finalizer then marks the slot free. The
+    finalizer acts only in the process that unpickled the batch (not in a forked child, nor at
+    exit)."""
+    if tensor is not None:
+        if token not in _MAPPED:
+            _forget_exited_workers()
+            _MAPPED[token] = (flags, {})
+        _MAPPED[token][1][slot] = tensor
+    ring_flags, mapped = _MAPPED[token]
+    array = mapped[slot].numpy()
     out = torch.from_numpy(array)
-    weakref.finalize(array, _hand_back, flags, slot, os.getpid()).atexit = False
+    weakref.finalize(array, _hand_back, ring_flags, slot, os.getpid()).atexit = False
     return out
+
+
+def _forget_exited_workers() -> None:
+    """Unmap the rings of workers that have exited (slots still leased stay mapped by their
+    tensors until released)."""
+    for token in list(_MAPPED):
+        try:
+            os.kill(token[0], 0)  # signal 0: only asks whether the process exists
+        except (ProcessLookupError, PermissionError):  # gone (or its pid reused by another user)
+            del _MAPPED[token]
 
 
 def _new_shared(shape: tuple[int, ...]) -> torch.Tensor:

@@ -11,6 +11,7 @@ import torch
 
 from tests.data.conftest import HW, LEROBOT_FIXTURE, make_episode, write_dataset
 from upp import keys
+from upp.data import windows
 from upp.data.cache import FrameCache
 from upp.data.datamodule import PushDataModule
 from upp.data.reader import LeRobotReader
@@ -192,6 +193,13 @@ def test_trains_on_a_dataset_written_by_lerobot(tmp_path):
     np.testing.assert_allclose(table.goals[0][4:], [10 / 64, 20 / 48, 30 / 64, 40 / 48], rtol=1e-6)
 
 
+def assert_same_batch(batch: dict[str, torch.Tensor], expected: dict[str, torch.Tensor]) -> None:
+    assert set(batch) == set(expected)
+    for key in batch:
+        assert isinstance(batch[key], torch.Tensor), key
+        torch.testing.assert_close(batch[key], expected[key], rtol=0, atol=0)
+
+
 def test_worker_batches_equal_in_process_batches(dataset, tmp_path):
     """Batches built in a DataLoader worker (shared-memory outputs) hold the same values."""
     dm = datamodule(dataset, tmp_path, batch_size=5)
@@ -222,3 +230,61 @@ def test_pooled_batch_buffers_are_never_overwritten_while_referenced(dataset, tm
     torch.testing.assert_close(held[keys.IMAGE_TABLE], held_snapshot, rtol=0, atol=0)
     pooled = ds._pool._buffers[(3, T_OBS, 3, *HW)]
     assert 2 <= len(pooled) <= ds._pool.per_shape  # buffers were reused, not allocated per batch
+
+
+def loader_batches(dm: PushDataModule, epochs: int):
+    """(batch, the in-process batch of the same indices) for ``epochs`` passes over the training
+    loader (the sampler's order is the same every epoch: nothing calls ``set_epoch``)."""
+    loader = dm.train_dataloader()
+    order, b = list(loader.sampler), loader.batch_size
+    for _ in range(epochs):
+        for k, batch in enumerate(loader):
+            yield batch, dm.train_set.__getitems__(order[b * k : b * (k + 1)])
+
+
+@pytest.mark.parametrize("num_workers", [1, 2])
+def test_datamodule_worker_batches_stay_exact_as_ring_slots_are_reused(dataset, tmp_path, num_workers):
+    """Persistent workers, three epochs: from the first few batches on, every image batch is
+    written into a shared-memory slot that a previous batch handed back."""
+    dm = datamodule(dataset, tmp_path, batch_size=5, num_workers=num_workers)
+    before = set(windows._MAPPED)
+    n = 0
+    for batch, expected in loader_batches(dm, epochs=3):
+        assert_same_batch(batch, expected)
+        n += 1
+    del batch, expected
+    assert n == 30
+    rings = {t: slots for t, (_, slots) in windows._MAPPED.items() if t not in before}
+    assert len(rings) == num_workers  # one ring per worker, kept across epochs
+    # Batches in flight or held: at most prefetch (2) + 2 per worker, 3 images each; without
+    # reuse, 30 batches would have taken every slot (12 per shape, 2 shapes).
+    for slots in rings.values():
+        assert 3 <= len(slots) <= 12
+
+
+def test_worker_buffers_are_never_overwritten_while_referenced(dataset, tmp_path):
+    """A consumer that keeps a whole epoch of batches (more than the ring's slots: later ones
+    come in fresh shared memory) and a view into one batch, while the worker goes on."""
+    dm = datamodule(dataset, tmp_path, batch_size=5, num_workers=1)
+    kept = list(loader_batches(dm, epochs=1))
+    view = kept[3][0][keys.IMAGE_TABLE][1]  # a view keeps its slot leased after the batch is gone
+    view_expected = kept[3][1][keys.IMAGE_TABLE][1].clone()
+    del kept[3]
+    for batch, expected in loader_batches(dm, epochs=2):
+        assert_same_batch(batch, expected)
+    for batch, expected in kept:
+        assert_same_batch(batch, expected)
+    torch.testing.assert_close(view, view_expected, rtol=0, atol=0)
+
+
+def test_main_process_unmaps_the_rings_of_exited_workers(dataset, tmp_path):
+    ds = datamodule(dataset, tmp_path).train_set
+    loader = torch.utils.data.DataLoader(ds, batch_size=5, num_workers=1, collate_fn=collate_batch)
+    new_rings = []
+    for _ in range(3):  # a new worker (and ring) every epoch
+        before = set(windows._MAPPED)
+        for k, batch in enumerate(loader):
+            assert_same_batch(batch, ds.__getitems__(list(range(5 * k, 5 * k + 5))))
+        new_rings.append(set(windows._MAPPED) - before)
+    assert [len(r) for r in new_rings] == [1, 1, 1]
+    assert not (new_rings[0] | new_rings[1]) & set(windows._MAPPED)  # forgotten when the third came

@@ -140,7 +140,18 @@ def consume(batch: dict[str, torch.Tensor]) -> int:
     return batch[keys.ACTION].shape[0]
 
 
+def process_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` so far (Linux ``/proc``)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def bench_reader(root: Path, cache_root: Path, workers: int, batches: int) -> dict:
+    """Samples/s through ``PushDataModule.train_dataloader`` (persistent workers, a new epoch every
+    30 batches of the default dataset), and the CPU time per batch of the main process (all its
+    threads) and of the workers together: on a loaded machine the wall-clock rate says what the
+    scheduler gave, the CPU times what the reader costs (free cores would give about
+    ``batch_size / max(main, workers / n_workers)``)."""
     dm = PushDataModule(
         root,
         val_fraction=0.0,
@@ -157,7 +168,8 @@ def bench_reader(root: Path, cache_root: Path, workers: int, batches: int) -> di
     n, it = 0, iter(loader)
     for _ in range(5):  # warm up (worker start, page cache)
         next(it)
-    t0 = time.perf_counter()
+    pids = [w.pid for w in getattr(it, "_workers", [])]  # the persistent iterator's worker processes
+    t0, main_cpu0, worker_cpu0 = time.perf_counter(), time.process_time(), sum(map(process_cpu_s, pids))
     for _ in range(batches):
         try:
             batch = next(it)
@@ -167,10 +179,15 @@ def bench_reader(root: Path, cache_root: Path, workers: int, batches: int) -> di
         n += consume(batch)
         del batch  # hand the buffers back before the next batch, as a training step does
     dt = time.perf_counter() - t0
+    main_cpu, worker_cpu = time.process_time() - main_cpu0, sum(map(process_cpu_s, pids)) - worker_cpu0
     return {
         "workers": workers,
         "batch_size": 32,
         "samples_per_s": round(n / dt, 1),
+        "cpu_ms_per_batch": {
+            "main": round(1e3 * main_cpu / batches, 2),
+            "workers": round(1e3 * worker_cpu / batches, 2),
+        },
         "batches": batches,
         "load_average_1min": round(os.getloadavg()[0], 2),
     }

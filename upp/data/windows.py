@@ -189,20 +189,19 @@ class WindowDataset(Dataset):
         batch = self._batch([i], FRESH_BUFFERS)
         return {k: v[0] for k, v in batch.items()}
 
-    def __getitems__(self, indices: Sequence[int]) -> dict[str, torch.Tensor | LeasedFrames]:
+    def __getitems__(self, indices: Sequence[int]) -> dict[str, torch.Tensor | LeasedFrames | SentByValue]:
         """A whole batch at once (the DataLoader calls this with a batch's indices).
 
         In the main process the images land in reused buffers (:class:`BufferPool`); in a
         DataLoader worker they land in the worker's :class:`SharedBufferRing` and are returned as
-        :class:`LeasedFrames`, which reach the main process as plain tensors."""
-        return self._batch(indices, self._image_buffers())
-
-    def _image_buffers(self) -> ImageBuffers:
+        :class:`LeasedFrames` and the small tensors as :class:`SentByValue`: both reach the main
+        process as plain tensors."""
         if torch.utils.data.get_worker_info() is None:
-            return self._pool
-        if self._ring is None or self._ring.pid != os.getpid():  # a forked worker gets its own
+            return self._batch(indices, self._pool)
+        if self._ring is None or self._ring.pid != os.getpid():  # a forked worker makes its own
             self._ring = SharedBufferRing()
-        return self._ring
+        batch = self._batch(indices, self._ring)
+        return {k: SentByValue(v) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
 
     def _batch(self, indices: Sequence[int], buffers: ImageBuffers) -> dict:
         idx = np.asarray(indices, dtype=np.int64)
@@ -221,17 +220,14 @@ class WindowDataset(Dataset):
         out: dict = {}
         for cam in keys.CAMERAS:  # (B, T_obs, 3, H, W)
             out[cam] = _gather(self.frames[cam], np.ravel(obs_rows), (b, t_obs), buffers)
-        out[keys.GOAL_IMAGE] = _gather(
-            self.frames[keys.IMAGE_TABLE], last_rows, (b,), buffers
-        )  # (B, 3, H, W)
+        table = self.frames[keys.IMAGE_TABLE]
+        out[keys.GOAL_IMAGE] = _gather(table, last_rows, (b,), buffers)  # (B, 3, H, W)
         out[keys.STATE] = torch.from_numpy(self.arrays[keys.STATE][obs_rows])  # (B, T_obs, 7)
         out[keys.ENV_STATE] = torch.from_numpy(self.arrays[keys.ENV_STATE][obs_rows])  # (B, T_obs, E)
         out[keys.GOAL] = torch.from_numpy(self.table.goals[ep])  # (B, 8)
         out[keys.ACTION] = torch.from_numpy(self.arrays[keys.ACTION][act_rows])  # (B, T_pred, 7)
         out[keys.ACTION_IS_PAD] = torch.from_numpy(act_pad)  # (B, T_pred)
         out[keys.TASK_INDEX] = torch.from_numpy(self.table.task_indices[ep])  # (B,)
-        if isinstance(buffers, SharedBufferRing):
-            return {k: SentByValue(v) if isinstance(v, torch.Tensor) else v for k, v in out.items()}
         return out
 
 
@@ -427,7 +423,8 @@ def _gather(
 
 
 def collate_batch(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """``collate_fn`` for :class:`WindowDataset`: its ``__getitems__`` already returns a batch."""
+    """``collate_fn`` for :class:`WindowDataset`: its ``__getitems__`` already returns a batch (in
+    a worker, one that turns into tensors on its way to the main process)."""
     if isinstance(batch, list):  # a sampler that yields single indices to a plain Dataset
         return torch.utils.data.default_collate(batch)
     return batch

@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from tests.data.conftest import HW, LEROBOT_FIXTURE, make_episode, write_dataset
+from tests.hydra_utils import compose_config
 from upp import keys
 from upp.data import windows
 from upp.data.cache import FrameCache
@@ -18,6 +19,7 @@ from upp.data.reader import LeRobotReader
 from upp.data.windows import collate_batch, episode_table, split_episodes
 from upp.data.writer import LeRobotWriter
 from upp.prompt import TASKS, Prompt
+from upp.train import train
 
 T_OBS, T_PRED = 3, 5
 
@@ -288,3 +290,14 @@ def test_main_process_unmaps_the_rings_of_exited_workers(dataset, tmp_path):
         new_rings.append(set(windows._MAPPED) - before)
     assert [len(r) for r in new_rings] == [1, 1, 1]
     assert not (new_rings[0] | new_rings[1]) & set(windows._MAPPED)  # forgotten when the third came
+
+
+def test_lightning_trains_on_worker_batches(tmp_path):
+    """The training code needs no knowledge of the worker transport: a fit and a validation pass
+    with two persistent workers (train and val loaders each) see plain tensors."""
+    overrides = ["experiment=tiny", "trainer.enable_progress_bar=false", "debug=fdr", "data=lerobot"]
+    overrides += [f"data.root={LEROBOT_FIXTURE}", f"data.cache_root={tmp_path / 'cache'}"]
+    overrides += ["data.num_workers=2", "data.batch_size=4", "data.val_fraction=0.3"]
+    metrics = train(compose_config("train", overrides, output_dir=tmp_path))
+    assert metrics["global_step"] == 1
+    assert np.isfinite(metrics["train/loss"]) and np.isfinite(metrics["val/loss"])

@@ -27,6 +27,7 @@ import os
 import shutil
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -146,6 +147,12 @@ def process_cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def batches_forever(loader: torch.utils.data.DataLoader) -> Iterator[dict[str, torch.Tensor]]:
+    """The loader's batches, epoch after epoch."""
+    while True:
+        yield from loader
+
+
 def bench_reader(root: Path, cache_root: Path, workers: int, batches: int) -> dict:
     """Samples/s through ``PushDataModule.train_dataloader`` (persistent workers, a new epoch every
     30 batches of the default dataset), and the CPU time per batch of the main process (all its
@@ -165,17 +172,15 @@ def bench_reader(root: Path, cache_root: Path, workers: int, batches: int) -> di
     )
     dm.setup("fit")
     loader = dm.train_dataloader()
-    n, it = 0, iter(loader)
+    stream = batches_forever(loader)
     for _ in range(5):  # warm up (worker start, page cache)
-        next(it)
-    pids = [w.pid for w in getattr(it, "_workers", [])]  # the persistent iterator's worker processes
+        next(stream)
+    # The worker processes of the persistent iterator (none in the main process).
+    pids = [w.pid for w in getattr(getattr(loader, "_iterator", None), "_workers", [])]
     t0, main_cpu0, worker_cpu0 = time.perf_counter(), time.process_time(), sum(map(process_cpu_s, pids))
+    n = 0
     for _ in range(batches):
-        try:
-            batch = next(it)
-        except StopIteration:
-            it = iter(loader)
-            batch = next(it)
+        batch = next(stream)
         n += consume(batch)
         del batch  # hand the buffers back before the next batch, as a training step does
     dt = time.perf_counter() - t0

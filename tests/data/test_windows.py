@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pickle
+from multiprocessing.reduction import ForkingPickler
 from pathlib import Path
 
 import numpy as np
@@ -277,6 +278,35 @@ def test_worker_buffers_are_never_overwritten_while_referenced(dataset, tmp_path
     for batch, expected in kept:
         assert_same_batch(batch, expected)
     torch.testing.assert_close(view, view_expected, rtol=0, atol=0)
+
+
+def test_ring_slot_is_leased_until_the_last_tensor_over_it_dies():
+    """The hand-back protocol in one process: pickled as the DataLoader does, a slot's first lease
+    carries its storage, later ones only name it; a full ring falls back to fresh memory."""
+    ring = windows.SharedBufferRing(per_shape=2)
+    buf, leased = ring.take((2, 3))
+    buf.copy_(torch.arange(6, dtype=torch.uint8).view(2, 3))
+    first = bytes(ForkingPickler.dumps(leased))
+    assert b"rebuild_storage" in first  # the storage (a file descriptor) comes with the first lease
+    out = pickle.loads(first)
+    assert isinstance(out, torch.Tensor) and out.tolist() == [[0, 1, 2], [3, 4, 5]]
+    row = out[1]
+    del out, leased
+    assert ring.flags[0] == 1  # a view is still alive
+    del row
+    assert ring.flags[0] == 0
+    buf, again = ring.take((2, 3))
+    assert again.slot == 0 and ring.flags[0] == 1  # reused
+    named_only = bytes(ForkingPickler.dumps(again))
+    assert b"rebuild_storage" not in named_only  # the slot is already mapped here
+    reused = pickle.loads(named_only)
+    assert reused.tolist() == [[0, 1, 2], [3, 4, 5]]  # the same memory
+    _, other = ring.take((2, 3))
+    fresh, fallback = ring.take((2, 3))  # both slots out: fresh shared memory, not leased
+    assert other.slot == 1 and fallback is fresh and fresh.is_shared()
+    del windows._MAPPED[ring.token]
+    with pytest.raises(RuntimeError, match="never received"):
+        pickle.loads(named_only)
 
 
 def test_main_process_unmaps_the_rings_of_exited_workers(dataset, tmp_path):

@@ -383,7 +383,12 @@ def _lease(
             _forget_exited_workers()
             _MAPPED[token] = (flags, {})
         _MAPPED[token][1][slot] = tensor
-    ring_flags, mapped = _MAPPED[token]
+    ring_flags, mapped = _MAPPED.get(token, (None, {}))
+    if slot not in mapped:
+        raise RuntimeError(
+            f"a batch names slot {slot} of worker ring {token}, whose storage this process "
+            f"(pid {os.getpid()}) never received: worker batches must be unpickled by one process, in order"
+        )
     array = mapped[slot].numpy()
     out = torch.from_numpy(array)
     weakref.finalize(array, _hand_back, ring_flags, slot, os.getpid()).atexit = False

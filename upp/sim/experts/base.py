@@ -309,8 +309,7 @@ class PushingExpert(ABC):
         patch = self.cfg.lever_deadband * contact_half_width(face, self.footprint)
         ramp = min(abs(turn) / self.cfg.lever_ramp_rad, 1.0)
         lever = math.copysign(patch * ramp, turn) + self.cfg.rotation_gain_m_per_rad * turn
-        cap = self.cfg.max_rotation_offset_m if intent.max_lever_m is None else intent.max_lever_m
-        lim = min(max_offset(box, face, self.footprint), cap)
+        lim = min(max_offset(box, face, self.footprint), self.cfg.max_rotation_offset_m)
         return float(np.clip(lever, -lim, lim))
 
     def _yaw_for(self, contact_yaw: float) -> float:

@@ -81,9 +81,7 @@ class PushIntent:
     signed turn still wanted, or None when the orientation is free (the block is then steered so
     that it travels along ``direction``); ``speed_m_s``: pushing speed; ``progress_m``: a
     scalar error that should fall while pushing (stall detection); ``sides_only``: push only on
-    the long sides (the block then travels broadside, its long axis across the direction);
-    ``max_lever_m``: cap of the lever arm instead of ``ExpertConfig.max_rotation_offset_m`` (a
-    turn on the spot pushes as far out along the face as the pads fit).
+    the long sides (the block then travels broadside, its long axis across the direction).
     """
 
     direction: np.ndarray
@@ -91,4 +89,3 @@ class PushIntent:
     progress_m: float
     rotation_rad: float | None = None
     sides_only: bool = False
-    max_lever_m: float | None = None

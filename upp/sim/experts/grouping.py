@@ -9,7 +9,9 @@ one error at a time, most important first:
    block sliding sideways towards the staging point (unless another block or the workspace edge
    is that way), until the yaw matches the target's (mod pi);
 2. *transport*: push the block, its yaw held, along a clear route (around the other blocks and the
-   target, well inside the workspace) to a staging point ``STAGING_M`` out from the slot;
+   target, well inside the workspace) to a staging point ``STAGING_M`` out from the slot; with the
+   yaw held the block can only travel along its own axes, so it is pushed along the axis nearest
+   the route (kept with hysteresis) and zig-zags along a route off its axes;
 3. *pursue*: once the block is out from the slot and within a funnel around the approach line (the
    line out from the slot along the side's normal) with nothing in the way, push it towards a
    point ``LOOKAHEAD_M`` ahead on that line, correcting the yaw on the way;
@@ -23,7 +25,6 @@ target is drawn per episode from the expert's seeded generator, so demonstration
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -31,13 +32,13 @@ import numpy as np
 from upp.sim.experts.base import PushingExpert
 from upp.sim.experts.config import PushIntent
 from upp.sim.experts.displacement import block_route
-from upp.sim.experts.geometry import Box, angle_diff_mod_pi, cross2, unit
-from upp.sim.experts.planner import Workspace, path_length, point_ahead
+from upp.sim.experts.geometry import Box, angle_diff_mod_pi, box_gap, unit
+from upp.sim.experts.planner import Workspace, path_length
 from upp.sim.experts.state import PlanarState
 
 GAP_M = 0.004
 """Aimed gap between the two blocks' long sides."""
-STAGING_M = 0.08
+STAGING_M = 0.07
 """Distance of the staging point out from the goal along the side's normal."""
 EDGE_MARGIN_M = 0.04
 """The staging point keeps this far inside the EE workspace (room for the pusher behind it)."""
@@ -47,34 +48,32 @@ CROWDED_COST_M = 0.3
 """Extra cost of a side whose staging area is crowded or off the reachable workspace."""
 ROUTE_INSET_M = 0.03
 """The block's route keeps this much further inside the workspace than displacement's."""
-ROUTE_STRAY_M = 0.05
-"""Re-plan the route when the block is this far from it."""
-LOOKAHEAD_M = 0.05
-"""How far ahead on its route the pursued point runs."""
 SLOT_SHIFT_M = 0.008
 """Half range of the random shift of the slot along the target's long axis."""
 LINE_OUT_M = (0.01, 0.30)
-LINE_ALONG_M = 0.02
-LINE_FUNNEL = 0.5
-"""The block heads for the slot directly when it is out from it (beyond ``LINE_OUT_M[0]``) and
-within ``LINE_ALONG_M + LINE_FUNNEL * out`` of the approach line, along the target."""
-LINE_HYSTERESIS_M = 0.03
-"""Once heading for the slot, the funnel is this much wider (no flip-flop at its edge)."""
-LINE_HEADING_RAD = math.radians(30.0)
-"""Largest angle between the heading into the slot and the side's normal (the lateral correction)."""
-TURN_RAD = (math.radians(50.0), math.radians(20.0))
-"""(enter, leave) bounds of the angle between the travel and the nearest long side's push that
-start and end a turn on the spot (a push near one end of the side): broadside travel needs the
-block's long axis across the travel."""
+LINE_ALONG_M = 0.03
+LINE_FUNNEL = 0.8
+"""The block pursues the approach line when it is out from the slot (beyond ``LINE_OUT_M[0]``) and
+within ``LINE_ALONG_M + LINE_FUNNEL * out`` of the line, along the target."""
+LOOKAHEAD_M = 0.05
+"""How far ahead on the approach line the pursued point runs."""
+TURN_RAD = (math.radians(30.0), math.radians(10.0))
+"""(enter, leave) bounds of the yaw error that start and end a turn (pushing a long side with a
+lever arm, the block sliding sideways); smaller errors are corrected on the way in."""
 TURN_SPEED_M_S = 0.05
-TURN_LEVER_M = 0.045
-"""Lever arm (contact offset) of a turn: as far out along the side as the pads fit."""
-PRESS_OUT_M = 0.05
+TURN_ROOM_M = 0.08
+"""Room needed on the side a block is turned towards."""
+PRESS_OUT_M = 0.06
 PRESS_ALONG_M = 0.02
-"""Close to the slot and on the line: press straight into the slot, turning to the target's yaw."""
+PRESS_TURN_RAD = math.radians(25.0)
+"""Close to the slot, on the line and about parallel: press straight into the slot."""
+AXIS_KEEP_RAD = math.radians(70.0)
+"""In transport the block is pushed along one of its own axes (yaw held), the one nearest the
+route, until the route turns this far from it: a direction off the axes made the pusher flip
+between two faces, each push sliding the block along the face normal, not the route."""
+SWITCH_M = 0.03
+"""Aim at the next route point once the block's centre is this close to the current one."""
 PRESS_SPEED_M_S = 0.04
-SLIDE_OUT_M = 0.012
-"""Beside the target but too far along it: push an end to slide the block along the target."""
 
 
 def slot_pose(target: Box, source: Box, side: float, shift_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -104,8 +103,8 @@ class GroupingExpert(PushingExpert):
         )
         self.route: list[np.ndarray] | None = None
         self.mode = ""
-        self.turning = False
-        self.turn_side = 1.0
+        self.turn_sign = 1.0
+        self.transport_axis: int | None = None
 
     def _side_cost(self, state: PlanarState, side: float) -> float:
         """Route length (m) of the block to the staging point of ``side``; crowded sides cost more."""
@@ -148,79 +147,45 @@ class GroupingExpert(PushingExpert):
         rel = src.center - goal
         out, along = float(rel @ normal), float(rel @ tgt.axes[0])
         turn = angle_diff_mod_pi(tgt.theta, src.theta)
-        if self._pressing(out, along):
-            self.mode, self.route, self.turning = "press", None, False
-            dist = float(np.linalg.norm(rel))
-            direction = unit(goal - src.center) if dist > 1e-3 else -normal
-            return PushIntent(direction, PRESS_SPEED_M_S, out + abs(along), turn, sides_only=True)
-        if -0.01 < out < SLIDE_OUT_M and abs(along) < 0.15:
-            # Beside the target (flush: aligned) but off the slot: slide it along the target.
-            self.mode, self.route, self.turning = "slide", None, False
-            direction = -math.copysign(1.0, along) * tgt.axes[0]
-            return PushIntent(direction, PRESS_SPEED_M_S, abs(along), turn)
-        if self._on_line(out, along) and self._lane_clear(state, src, goal):
-            self.mode, self.route = "line", None
-            direction, speed, progress = self._line(tgt, goal, normal, out, along)
-        else:
-            if self.mode != "transport" or self._strayed(src.center):
-                self.mode = "transport"  # (re-)enter: plan a new route
-                self.route = self._plan_route(state, goal, normal)
-            assert self.route is not None
-            self.route[-2:] = [goal + normal * STAGING_M, goal]  # the target may have moved a little
-            aim, remaining = point_ahead(src.center, np.array(self.route), LOOKAHEAD_M)
-            to = aim - src.center
-            direction = unit(to) if np.linalg.norm(to) > 1e-4 else -normal
-            speed = float(np.clip(0.02 + 0.5 * remaining, 0.03, self.cfg.push_speed_m_s))
-            progress = remaining
-        return self._broadside(src, direction, speed, progress)
+        if abs(turn) > TURN_RAD[0] or (self.mode == "turn" and abs(turn) > TURN_RAD[1]):
+            if self.mode != "turn":
+                self.mode = "turn"
+                self.turn_sign = self._turn_sign(state, src, goal + normal * STAGING_M)
+            return PushIntent(self.turn_sign * src.axes[1], TURN_SPEED_M_S, 0.05 * abs(turn), turn, True)
+        on_line = LINE_OUT_M[0] < out < LINE_OUT_M[1] and abs(along) < LINE_ALONG_M + LINE_FUNNEL * out
+        if on_line and self._lane_clear(state, src, goal):
+            self.route = None
+            if out < PRESS_OUT_M and abs(along) < PRESS_ALONG_M:
+                self.mode = "press"
+                dist = float(np.linalg.norm(rel))
+                direction = unit(goal - src.center) if dist > 1e-3 else -normal
+                return PushIntent(direction, PRESS_SPEED_M_S, out + abs(along), turn, sides_only=True)
+            self.mode = "pursue"
+            return self._pursue(src, goal, normal, out, along, turn)
+        if self.mode != "transport":
+            self.mode, self.route = "transport", None  # (re-)enter: plan a new route
+            self.transport_axis = None
+        intent = self._transport(state, goal + normal * STAGING_M)
+        # Keep the yaw: push along one of the block's own axes (a face straight on), the one
+        # nearest the route, kept until the route turns well away from it (no face flip-flop).
+        axes = [src.axes[0], src.axes[1], -src.axes[0], -src.axes[1]]
+        cos = [float(a @ intent.direction) for a in axes]
+        if self.transport_axis is None or cos[self.transport_axis] < math.cos(AXIS_KEEP_RAD):
+            self.transport_axis = int(np.argmax(cos))
+        return PushIntent(axes[self.transport_axis], intent.speed_m_s, intent.progress_m, turn)
 
-    def _broadside(self, src: Box, direction: np.ndarray, speed: float, progress: float) -> PushIntent:
-        """Travel along ``direction`` broadside (a long side pushed, the block steered square to the
-        travel); when the block lies too far from across the travel, first turn it on the spot."""
-        if not self.turning:  # a turn keeps its side (near 90 degrees either would do)
-            self.turn_side = 1.0 if float(src.axes[1] @ direction) >= 0 else -1.0
-        push = self.turn_side * src.axes[1]
-        across = math.atan2(cross2(push, direction), float(push @ direction))
-        bound = TURN_RAD[1] if self.turning else TURN_RAD[0]
-        self.turning = abs(across) > bound
-        if self.turning:
-            return PushIntent(push, TURN_SPEED_M_S, 0.05 * abs(across), across, True, TURN_LEVER_M)
-        return PushIntent(direction, speed, progress, None, sides_only=True)
-
-    def _line(
-        self, tgt: Box, goal: np.ndarray, normal: np.ndarray, out: float, along: float
-    ) -> tuple[np.ndarray, float, float]:
-        """Heading (2,), speed and progress into the slot along its approach line, bent by at most
-        ``LINE_HEADING_RAD`` towards the line to take out the error along the target."""
-        bend = float(np.clip(math.atan2(-along, max(out, 0.02)), -LINE_HEADING_RAD, LINE_HEADING_RAD))
-        direction = -normal * math.cos(bend) + tgt.axes[0] * math.sin(bend)
+    def _pursue(
+        self, src: Box, goal: np.ndarray, normal: np.ndarray, out: float, along: float, turn: float
+    ) -> PushIntent:
+        """Push the block broadside towards a point ``LOOKAHEAD_M`` ahead on the approach line
+        (the line out from the slot along the side's normal): the broadside push steers the block
+        square to its travel, so it arrives on the line already parallel to the target."""
+        aim = goal + normal * max(out - LOOKAHEAD_M, PRESS_OUT_M * 0.5)
+        to = aim - src.center
+        direction = unit(to) if np.linalg.norm(to) > 1e-4 else -normal
+        rotation = turn  # turn to the target's yaw (mod pi) on the way in
         speed = float(np.clip(0.02 + 0.5 * out, 0.03, self.cfg.push_speed_m_s))
-        return direction, speed, out + abs(along)
-
-    def _plan_route(self, state: PlanarState, goal: np.ndarray, normal: np.ndarray) -> list[np.ndarray]:
-        """The block's route (polyline from where it is) around the other blocks and the target to
-        the staging point, then into the slot."""
-        obstacles = [i for i in range(state.n_objects) if i != self.source]
-        staging = goal + normal * STAGING_M
-        route = block_route(state, self.source, staging, self._route_region(), self.rng, obstacles)
-        return [state.object_poses[self.source, :2].copy(), *route, goal]
-
-    def _on_line(self, out: float, along: float) -> bool:
-        """Out from the slot and within the funnel around its approach line (wider once on it)."""
-        slack = LINE_HYSTERESIS_M if self.mode == "line" else 0.0
-        return LINE_OUT_M[0] < out < LINE_OUT_M[1] and abs(along) < LINE_ALONG_M + slack + LINE_FUNNEL * out
-
-    def _pressing(self, out: float, along: float) -> bool:
-        """Close to the slot and about on the approach line (with hysteresis once pressing)."""
-        grow = 1.5 if self.mode == "press" else 1.0
-        return SLIDE_OUT_M - 0.02 < out < PRESS_OUT_M * grow and abs(along) < PRESS_ALONG_M * grow
-
-    def _strayed(self, p: np.ndarray) -> bool:
-        """Whether the block has left its route by more than ``ROUTE_STRAY_M``."""
-        if not self.route:
-            return True
-        nearest, _ = point_ahead(p, np.array(self.route), 0.0)
-        return float(np.linalg.norm(nearest - p)) > ROUTE_STRAY_M
+        return PushIntent(direction, speed, out + abs(along) + 0.05 * abs(turn), rotation)
 
     def _lane_clear(self, state: PlanarState, src: Box, goal: np.ndarray) -> bool:
         """Whether the block can travel from where it is to the slot without sweeping another block."""
@@ -239,9 +204,41 @@ class GroupingExpert(PushingExpert):
         return all(float(lane.signed_distance(b.corners()).min()) > 0.0 for b in others)
 
     def alternative_intent(self, state: PlanarState) -> PushIntent | None:
-        """When no long side suits (blocked by a neighbour or out of reach): turn the block from
-        its other long side, or travel pushing any face."""
-        intent = self.intent(state)
-        if self.turning:
-            return dataclasses.replace(intent, direction=-intent.direction)
-        return dataclasses.replace(intent, sides_only=False)
+        """Turning: if the preferred side cannot be reached, turn the block from the other one;
+        pressing: if no long side suits, push on any face."""
+        if self.mode == "turn":
+            self.turn_sign = -self.turn_sign
+            return self.intent(state)
+        if self.mode == "press":
+            intent = self.intent(state)
+            return PushIntent(intent.direction, intent.speed_m_s, intent.progress_m, intent.rotation_rad)
+        return None
+
+    def _transport(self, state: PlanarState, staging: np.ndarray) -> PushIntent:
+        """Follow a route (around the other blocks and the target) to the staging point."""
+        p = state.object_poses[self.source, :2]
+        if not self.route:
+            obstacles = [i for i in range(state.n_objects) if i != self.source]
+            self.route = block_route(state, self.source, staging, self._route_region(), self.rng, obstacles)
+        self.route[-1] = staging  # the target may have moved a little
+        while len(self.route) > 1 and np.linalg.norm(self.route[0] - p) < SWITCH_M:
+            self.route.pop(0)
+        remaining = path_length(p, np.array(self.route))
+        to = self.route[0] - p
+        direction = unit(to) if np.linalg.norm(to) > 1e-4 else unit(staging - p + 1e-9)
+        speed = float(np.clip(0.02 + 0.5 * remaining, 0.03, self.cfg.push_speed_m_s))
+        return PushIntent(direction, speed, progress_m=remaining + STAGING_M)
+
+    def _turn_sign(self, state: PlanarState, src: Box, aim: np.ndarray) -> float:
+        """Which way (+-1 along the block's short axis) to push a block being turned: towards
+        ``aim`` (turning on the way), unless that way is blocked by another block or the edge."""
+        toward = 1.0 if float(src.axes[1] @ (aim - src.center)) >= 0 else -1.0
+        region = self.workspace.shrunk(EDGE_MARGIN_M)
+        others = state.boxes(exclude=(self.source,))
+        for sign in (toward, -toward):
+            path = [src.center + sign * src.axes[1] * d for d in np.linspace(0.02, TURN_ROOM_M, 4)]
+            if region.contains(path[-1]) and all(
+                box_gap(src.moved(*c, src.theta), o) > 0.005 for c in path for o in others
+            ):
+                return sign
+        return toward

@@ -160,32 +160,3 @@ def path_length(start: np.ndarray, waypoints: np.ndarray) -> float:
     """Length (m) of the polyline start -> waypoints."""
     pts = np.vstack([np.asarray(start).reshape(1, 2), waypoints])
     return float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
-
-
-def point_ahead(p: np.ndarray, path: np.ndarray, lookahead_m: float) -> tuple[np.ndarray, float]:
-    """Pure pursuit on the polyline ``path`` (K >= 1, 2): the point ``lookahead_m`` further along
-    it than the point of the polyline nearest to ``p`` (its end when less is left), and the length
-    (m) of the polyline ahead of that nearest point."""
-    pts = np.asarray(path, dtype=np.float64).reshape(-1, 2)
-    p = np.asarray(p, dtype=np.float64).reshape(2)
-    if not (np.isfinite(lookahead_m) and lookahead_m >= 0):
-        raise ValueError(f"lookahead_m must be a finite number >= 0, got {lookahead_m!r}")
-    if len(pts) == 0:
-        raise ValueError("path must hold at least one point")
-    if len(pts) == 1:
-        return pts[0].copy(), 0.0
-    seg = np.diff(pts, axis=0)  # (K-1, 2)
-    lengths = np.linalg.norm(seg, axis=1)
-    starts = np.concatenate([[0.0], np.cumsum(lengths)])  # arc length at each point (K,)
-    # The nearest point of the polyline (the earliest one on a tie).
-    best_s, best_d = 0.0, np.inf
-    for a, d, n, s0 in zip(pts[:-1], seg, lengths, starts[:-1], strict=True):
-        t = float(np.clip((p - a) @ d / (n * n), 0.0, 1.0)) if n > 1e-12 else 0.0
-        dist = float(np.linalg.norm(a + t * d - p))
-        if dist < best_d - 1e-9:
-            best_s, best_d = float(s0) + t * float(n), dist
-    total = float(starts[-1])
-    s = min(best_s + lookahead_m, total)
-    k = int(np.clip(np.searchsorted(starts, s, side="right") - 1, 0, len(seg) - 1))
-    t = (s - starts[k]) / lengths[k] if lengths[k] > 1e-12 else 0.0
-    return pts[k] + t * seg[k], total - best_s

@@ -6,10 +6,10 @@ root: ${paths.data_dir}/push
 tasks: all
 val_fraction: 0.1
 batch_size: 32
-# Batches are memory copies from the frame cache (no decoding): ~2000 samples/s in the main process
-# (num_workers: 0) on this 2-core machine; each DataLoader worker adds ~800 samples/s (it writes
-# into fresh shared memory) and frees the training process from the copies.
-num_workers: 2
+# Batches are memory copies from the frame cache (no decoding), written once into reused buffers
+# (upp.data.transport): ~5,000 samples/s at 240x320 through one DataLoader worker here, so one
+# worker keeps the training process free of the copies (scripts/bench_data.py).
+num_workers: 1
 n_obs_steps: ${shape.n_obs_steps}
 horizon: ${shape.horizon}
 image_height: ${shape.image_height}

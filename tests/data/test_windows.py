@@ -13,7 +13,7 @@ import torch
 from tests.data.conftest import HW, LEROBOT_FIXTURE, make_episode, write_dataset
 from tests.hydra_utils import compose_config
 from upp import keys
-from upp.data import windows
+from upp.data import transport
 from upp.data.cache import FrameCache
 from upp.data.datamodule import PushDataModule
 from upp.data.reader import LeRobotReader
@@ -250,14 +250,14 @@ def test_datamodule_worker_batches_stay_exact_as_ring_slots_are_reused(dataset, 
     """Persistent workers, three epochs: from the first few batches on, every image batch is
     written into a shared-memory slot that a previous batch handed back."""
     dm = datamodule(dataset, tmp_path, batch_size=5, num_workers=num_workers)
-    before = set(windows._MAPPED)
+    before = set(transport._MAPPED)
     n = 0
     for batch, expected in loader_batches(dm, epochs=3):
         assert_same_batch(batch, expected)
         n += 1
     del batch, expected
     assert n == 30
-    rings = {t: slots for t, (_, slots) in windows._MAPPED.items() if t not in before}
+    rings = {t: slots for t, (_, slots) in transport._MAPPED.items() if t not in before}
     assert len(rings) == num_workers  # one ring per worker, kept across epochs
     # Batches in flight or held: at most prefetch (2) + 2 per worker, 3 images each; without
     # reuse, 30 batches would have taken every slot (12 per shape, 2 shapes).
@@ -283,7 +283,7 @@ def test_worker_buffers_are_never_overwritten_while_referenced(dataset, tmp_path
 def test_ring_slot_is_leased_until_the_last_tensor_over_it_dies():
     """The hand-back protocol in one process: pickled as the DataLoader does, a slot's first lease
     carries its storage, later ones only name it; a full ring falls back to fresh memory."""
-    ring = windows.SharedBufferRing(per_shape=2)
+    ring = transport.SharedBufferRing(per_shape=2)
     buf, leased = ring.take((2, 3))
     buf.copy_(torch.arange(6, dtype=torch.uint8).view(2, 3))
     first = bytes(ForkingPickler.dumps(leased))
@@ -304,7 +304,7 @@ def test_ring_slot_is_leased_until_the_last_tensor_over_it_dies():
     _, other = ring.take((2, 3))
     fresh, fallback = ring.take((2, 3))  # both slots out: fresh shared memory, not leased
     assert other.slot == 1 and fallback is fresh and fresh.is_shared()
-    del windows._MAPPED[ring.token]
+    del transport._MAPPED[ring.token]
     with pytest.raises(RuntimeError, match="never received"):
         pickle.loads(named_only)
 
@@ -314,12 +314,12 @@ def test_main_process_unmaps_the_rings_of_exited_workers(dataset, tmp_path):
     loader = torch.utils.data.DataLoader(ds, batch_size=5, num_workers=1, collate_fn=collate_batch)
     new_rings = []
     for _ in range(3):  # a new worker (and ring) every epoch
-        before = set(windows._MAPPED)
+        before = set(transport._MAPPED)
         for k, batch in enumerate(loader):
             assert_same_batch(batch, ds.__getitems__(list(range(5 * k, 5 * k + 5))))
-        new_rings.append(set(windows._MAPPED) - before)
+        new_rings.append(set(transport._MAPPED) - before)
     assert [len(r) for r in new_rings] == [1, 1, 1]
-    assert not (new_rings[0] | new_rings[1]) & set(windows._MAPPED)  # forgotten when the third came
+    assert not (new_rings[0] | new_rings[1]) & set(transport._MAPPED)  # forgotten when the third came
 
 
 def test_lightning_trains_on_worker_batches(tmp_path):

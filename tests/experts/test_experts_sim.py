@@ -39,7 +39,7 @@ def test_expert_succeeds_on_seeded_training_scenes(envs, task):
     assert wins >= MIN_SUCCESS[task], (
         f"{task}: {wins}/10 successes, failed seeds {[e.scene_seed for e in episodes if not e.success]}"
     )
-    limit = envs[task].config.max_ticks
+    limit = envs[task].config.max_ticks_for(task)
     assert all(ep.length <= limit for ep in episodes)  # bounded length
     if task == "displacement":  # nothing else to touch: the other blocks stay put
         assert sum(ep.others_moved_m > 0.01 for ep in episodes if ep.success) <= 1

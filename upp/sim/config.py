@@ -9,11 +9,15 @@ construction rather than as a NaN mid-episode.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from upp.prompt import TASKS
+
 PROMPT_KINDS: tuple[str, ...] = ("human", "vlm")
+GROUPING_TIME_FACTOR = 2.0
+"""Grouping's share of ``EnvConfig.time_limit_s`` (see ``EnvConfig``)."""
 CAMERA_ATTACH: tuple[str, ...] = ("world", "ee")
 
 
@@ -219,7 +223,13 @@ class EnvConfig:
     - The EE point rides ``ee_height_m`` = 8 mm above the table; each 10 Hz tick moves the target
       at most ``max_step_m`` = 2 cm (20 cm/s) and ``max_yaw_step_rad`` = 0.2 rad (about 115 deg/s).
     - Physics at ``physics_dt_s`` = 2 ms, ``control_hz`` = 10 (50 physics steps a tick).
-    - ``time_limit_s``: episodes are truncated after ``time_limit_s * control_hz`` ticks.
+    - ``time_limit_s``: episodes are truncated after ``time_limit_s * control_hz`` ticks, times
+      the task's factor in ``time_factor_by_task`` (1 for a task it does not name). Grouping gets
+      ``GROUPING_TIME_FACTOR`` (60 s at the default 30 s): an operator needs longer to group, the
+      block being turned, carried round the target and pressed into the slot, and the scripted
+      expert does too. A factor, not a second limit, so that lowering ``time_limit_s`` (quick
+      tests) lowers every task's bound. Policy evaluation runs in the same env, so it gets the
+      same bounds.
     - ``scene``: the scene-sampler preset used when ``reset`` gets no scene (``upp.sim.scenes``),
       drawn from the seed stream ``scene_split`` (``"train"`` or ``"eval"``).
     """
@@ -242,6 +252,9 @@ class EnvConfig:
     physics_dt_s: float = 0.002
     control_hz: float = 10.0
     time_limit_s: float = 30.0
+    time_factor_by_task: Mapping[str, float] = field(
+        default_factory=lambda: {"grouping": GROUPING_TIME_FACTOR}
+    )
     terminate_on_success: bool = True
     scene: str = "train/mixed"
     scene_split: str = "train"
@@ -262,6 +275,20 @@ class EnvConfig:
             "control_hz",
             "time_limit_s",
         )
+        factors = self.time_factor_by_task
+        if not isinstance(factors, Mapping):
+            raise ValueError(f"EnvConfig.time_factor_by_task must map task names to factors, got {factors!r}")
+        unknown = set(factors) - set(TASKS)
+        if unknown:
+            raise ValueError(
+                f"EnvConfig.time_factor_by_task names unknown tasks {sorted(unknown)}; expected {list(TASKS)}"
+            )
+        for task, factor in factors.items():
+            if not (isinstance(factor, int | float) and math.isfinite(factor) and factor > 0):
+                raise ValueError(
+                    f"EnvConfig.time_factor_by_task[{task!r}] must be a positive number, got {factor!r}"
+                )
+        object.__setattr__(self, "time_factor_by_task", {str(k): float(v) for k, v in factors.items()})
         ratio = 1.0 / (self.control_hz * self.physics_dt_s)
         if abs(ratio - round(ratio)) > 1e-6:
             raise ValueError(
@@ -288,8 +315,19 @@ class EnvConfig:
 
     @property
     def max_ticks(self) -> int:
-        """Control ticks before the time limit truncates an episode."""
+        """Control ticks before the global time limit ``time_limit_s`` truncates an episode (a task
+        with a factor in ``time_factor_by_task`` gets :meth:`max_ticks_for` instead)."""
         return round(self.time_limit_s * self.control_hz)
+
+    def time_limit_for(self, task: str) -> float:
+        """Time limit (s) of an episode of ``task``: ``time_limit_s`` times the task's factor."""
+        if task not in TASKS:
+            raise ValueError(f"task must be one of {list(TASKS)}, got {task!r}")
+        return self.time_limit_s * self.time_factor_by_task.get(task, 1.0)
+
+    def max_ticks_for(self, task: str) -> int:
+        """Control ticks before the time limit truncates an episode of ``task``."""
+        return round(self.time_limit_for(task) * self.control_hz)
 
     @property
     def image_size(self) -> tuple[int, int]:

@@ -114,6 +114,7 @@ class PushEnv(gym.Env):
         self._prompt = prompt
         self._task = resolve_prompt(prompt, self._seg0, self._table_cam)
         self._tick = 0
+        self._max_ticks = self.config.max_ticks_for(self._task.task)
         self._done, self._ready = False, True
         return self.observe(), self._info()
 
@@ -155,7 +156,7 @@ class PushEnv(gym.Env):
         info["action_applied"] = self.ee_target()
         info["action_changed"] = changed
         terminated = bool(info["failure"]) or (info["success"] and self.config.terminate_on_success)
-        truncated = not terminated and self._tick >= self.config.max_ticks
+        truncated = not terminated and self._tick >= self._max_ticks
         self._done = terminated or truncated
         return self.ee_pose().astype(np.float32), float(info["success"]), terminated, truncated, info
 
@@ -232,6 +233,7 @@ class PushEnv(gym.Env):
             "failure": result.failure,
             "errors": result.errors,
             "tick": self._tick,
+            "max_ticks": self._max_ticks,
         }
 
     # ------------------------------------------------------------------------------- accessors
@@ -250,6 +252,12 @@ class PushEnv(gym.Env):
         """The episode's task as resolved from the prompt (success is judged on it)."""
         self._require_scene()
         return self._task
+
+    @property
+    def max_ticks(self) -> int:
+        """Ticks before this episode is truncated: ``config.max_ticks_for`` its task."""
+        self._require_scene()
+        return self._max_ticks
 
     @property
     def prompt(self) -> Prompt:

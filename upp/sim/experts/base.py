@@ -52,6 +52,11 @@ from upp.sim.spec import TaskSpec
 
 EDGE_BAND_M = 0.06
 """A block whose centre is this close to the workspace edge is recovered towards the centre."""
+EDGE_LOOKAHEAD_M = 0.01
+RECOVERY_COS = 0.3
+"""A push that drives a block in the edge band outwards stops while, ``EDGE_LOOKAHEAD_M`` further
+on, the EE could still reach a face that pushes the block back towards the centre (a component
+above ``RECOVERY_COS``): past that point no contact can bring it back."""
 
 
 @dataclass
@@ -79,6 +84,9 @@ class PushingExpert(ABC):
     """Closed-loop expert for one episode; ``reset`` then ``act`` once per 10 Hz tick."""
 
     task_name: str = ""
+    guards_edges: bool = True
+    """Whether pushes stop short of trapping the block at the workspace edge (see
+    ``EDGE_LOOKAHEAD_M``); off for a skill whose goals may lie that close to the edge."""
 
     def __init__(
         self,
@@ -136,6 +144,7 @@ class PushingExpert(ABC):
         self.avoid_faces: set[int] = set()
         self.recovery_from: np.ndarray | None = None
         self.recovery_dir: np.ndarray | None = None
+        self.recover_next = False  # a push stalled or stopped at the edge: recover first
         self.stats = ExpertStats()
         self._best_progress = math.inf
         self._ticks_since_progress = 0
@@ -186,9 +195,35 @@ class PushingExpert(ABC):
             return None
         return PushIntent(self.recovery_dir, self.cfg.engage_speed_m_s, self.cfg.recovery_push_m - moved)
 
+    def _recoverable(self, box: Box) -> bool:
+        """Whether the EE can reach some face of ``box`` that pushes it towards the workspace centre."""
+        to_centre = self.workspace.center - box.center
+        if np.linalg.norm(to_centre) < 1e-3:
+            return True
+        inward = unit(to_centre)
+        for face in range(4):
+            if float(-face_normal(box, face) @ inward) < RECOVERY_COS:
+                continue
+            lim = max_offset(box, face, self.footprint)
+            if any(self._pre_contact(box, Contact(face, s)) is not None for s in (0.0, -lim, lim)):
+                return True
+        return False
+
+    def _traps(self, box: Box, push: np.ndarray) -> bool:
+        """Whether pushing ``box`` (in the edge band) a little further along the unit ``push``
+        leaves the EE no face to push it back from (see ``EDGE_LOOKAHEAD_M``)."""
+        if not self.guards_edges or self.workspace.shrunk(EDGE_BAND_M).contains(box.center):
+            return False
+        if float(push @ (self.workspace.center - box.center)) >= 0.0:
+            return False
+        ahead = box.center + push * EDGE_LOOKAHEAD_M
+        return not self._recoverable(box.moved(ahead[0], ahead[1], box.theta))
+
     def _pre_contact(self, box: Box, contact: Contact) -> tuple[np.ndarray, float] | None:
         """EE pose before moving onto ``contact``: ``standoff_m`` back from the face, or closer
         where the workspace edge leaves less room; None when even the contact is out of reach."""
+        if not self.workspace.contains(ee_pose_at(box, contact, self.footprint)[0]):
+            return None
         for standoff in (self.cfg.standoff_m, 0.6 * self.cfg.standoff_m, 0.3 * self.cfg.standoff_m):
             pre_xy, yaw = ee_pose_at(box, contact, self.footprint, standoff)
             if self.workspace.contains(pre_xy):
@@ -242,6 +277,8 @@ class PushingExpert(ABC):
             away = face_normal(box, self.plan.contact.face)
             if reason == "stalled":
                 self.avoid_faces = {self.plan.contact.face}
+                # Stuck near the edge (the block against it, or the EE at it): recover first.
+                self.recover_next = not self.workspace.shrunk(EDGE_BAND_M).contains(box.center)
         else:
             away = (
                 unit(state.ee_xy_m - box.center)
@@ -269,7 +306,11 @@ class PushingExpert(ABC):
                 self.stats.count("moved_during_approach")
                 self.plan = None
         if self.plan is None:
-            self.plan = self._plan_contact(state, intent)
+            if self.recover_next and self.recovery_from is None:
+                self.recover_next = False
+                self.plan = self._plan_recovery(state, intent)
+            if self.plan is None:
+                self.plan = self._plan_contact(state, intent)
             if self.plan is None and self.recovery_from is None:
                 alternative = self.alternative_intent(state)
                 if alternative is not None:
@@ -336,6 +377,8 @@ class PushingExpert(ABC):
             angle = push_angle(box, face, intent.direction)
             is_end = face in END_FACES
             if (is_end and intent.sides_only) or angle > (end_max_rad if is_end else side_max_rad):
+                continue
+            if self._traps(box, -face_normal(box, face)):
                 continue
             weight = math.cos(angle) ** 2 * (self.cfg.end_face_weight if is_end else 1.0) + 1e-3
             if face in self.avoid_faces:
@@ -448,6 +491,10 @@ class PushingExpert(ABC):
             return None
         if intent.sides_only and face in END_FACES:
             self._start_retreat(state, "needs_side")
+            return None
+        if self._traps(box, -face_normal(box, face)):
+            self._start_retreat(state, "at_edge")
+            self.recover_next = True
             return None
         lim = max_offset(box, face, self.footprint)
         offset = float(np.clip(self._offset_for(box, face, intent) + self.plan.offset_bias_m, -lim, lim))

@@ -52,6 +52,8 @@ class DisplacementExpert(PushingExpert):
     """Push the source block until its centre is at ``task.goal_xy_m``."""
 
     task_name = "displacement"
+    guards_edges = False
+    """Its goals may lie as little as the scene's reach margin (3 cm) inside the workspace."""
 
     def on_reset(self, state: PlanarState) -> None:
         assert self.task is not None and self.task.goal_xy_m is not None

@@ -26,13 +26,14 @@ target is drawn per episode from the expert's seeded generator, so demonstration
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from upp.sim.experts.base import PushingExpert
 from upp.sim.experts.config import PushIntent
 from upp.sim.experts.displacement import block_route
-from upp.sim.experts.geometry import Box, angle_diff_mod_pi, box_gap, unit
+from upp.sim.experts.geometry import Box, angle_diff_mod_pi, box_gap, perp, unit
 from upp.sim.experts.planner import Workspace, path_length
 from upp.sim.experts.state import PlanarState
 
@@ -40,6 +41,12 @@ GAP_M = 0.004
 """Aimed gap between the two blocks' long sides."""
 STAGING_M = 0.07
 """Distance of the staging point out from the goal along the side's normal."""
+STAGING_END_M = 0.10
+"""Distance of the staging point of an end approach from the goal along the target's long axis
+(the block beside the target, clear beyond its end)."""
+END_COST_M = 0.15
+"""Extra cost of an end approach (an end-on push steers the block poorly): taken when the sides'
+ways in are crowded or off the workspace."""
 EDGE_MARGIN_M = 0.04
 """The staging point keeps this far inside the EE workspace (room for the pusher behind it)."""
 SIDE_TIE_M = 0.03
@@ -55,6 +62,9 @@ LINE_ALONG_M = 0.03
 LINE_FUNNEL = 0.8
 """The block pursues the approach line when it is out from the slot (beyond ``LINE_OUT_M[0]``) and
 within ``LINE_ALONG_M + LINE_FUNNEL * out`` of the line, along the target."""
+LINE_ALONG_END_M = 0.01
+LINE_FUNNEL_END = 0.3
+"""The narrower funnel of an end approach (its line runs 2 cm beside the target's side)."""
 LOOKAHEAD_M = 0.05
 """How far ahead on the approach line the pursued point runs."""
 TURN_RAD = (math.radians(30.0), math.radians(10.0))
@@ -71,6 +81,10 @@ AXIS_KEEP_RAD = math.radians(70.0)
 """In transport the block is pushed along one of its own axes (yaw held), the one nearest the
 route, until the route turns this far from it: a direction off the axes made the pusher flip
 between two faces, each push sliding the block along the face normal, not the route."""
+SWEEP_M = 0.03
+SWEEP_GAP_M = 0.003
+"""In transport the block is not pushed along an axis that brings it within ``SWEEP_GAP_M`` of
+another block in the next ``SWEEP_M``."""
 SWITCH_M = 0.03
 """Aim at the next route point once the block's centre is this close to the current one."""
 PRESS_SPEED_M_S = 0.04
@@ -84,6 +98,33 @@ def slot_pose(target: Box, source: Box, side: float, shift_m: float) -> tuple[np
     return goal, normal
 
 
+@dataclass(frozen=True)
+class Approach:
+    """How the block comes into the slot beside the target's ``side`` (+-1 along the target's short
+    axis): straight in along the side's normal (``end`` = 0, pushed broadside), or sliding along
+    the target from beyond its end ``end`` (+-1 along its long axis, pushed end-on), for when the
+    area out from the side is crowded or off the workspace."""
+
+    side: float
+    end: float = 0.0
+
+    def direction(self, target: Box) -> np.ndarray:
+        """Unit vector (2,) from the slot out along the way in."""
+        return self.end * target.axes[0] if self.end else self.side * target.axes[1]
+
+    @property
+    def staging_m(self) -> float:
+        return STAGING_END_M if self.end else STAGING_M
+
+    def half_extent_along(self, source: Box) -> float:
+        """Half the block's extent (m) along its way in, once aligned with the target."""
+        return source.half_length_m if self.end else source.half_width_m
+
+    def half_extent_across(self, source: Box) -> float:
+        """Half the width (m) of the strip the block sweeps on its way in (broadside or end-on)."""
+        return source.half_width_m if self.end else source.half_length_m
+
+
 class GroupingExpert(PushingExpert):
     """Bring the source block beside the target block with the same yaw (mod pi)."""
 
@@ -94,47 +135,84 @@ class GroupingExpert(PushingExpert):
         tgt, src = state.box(self.task.target_index), state.box(self.source)
         near_side = 1.0 if float((src.center - tgt.center) @ tgt.axes[1]) >= 0 else -1.0
         self.shift_m = float(self.rng.uniform(-SLOT_SHIFT_M, SLOT_SHIFT_M))
-        # The side whose staging point the block reaches by the shorter clear route (the near
-        # side on a near tie, broken at random so that demonstrations vary).
-        cost = {side: self._side_cost(state, side) for side in (near_side, -near_side)}
-        tie = abs(cost[near_side] - cost[-near_side]) < SIDE_TIE_M
-        self.side = (
-            (near_side if self.rng.random() < 0.7 else -near_side) if tie else min(cost, key=cost.__getitem__)
-        )
+        # The approach whose staging point the block reaches by the shortest clear route; a near
+        # tie between the two sides is broken at random (the near side more often) so that
+        # demonstrations vary.
+        sides = {side: self._cost(state, Approach(side)) for side in (near_side, -near_side)}
+        ends = {
+            Approach(side, end): self._cost(state, Approach(side, end)) + END_COST_M
+            for side in (1.0, -1.0)
+            for end in (1.0, -1.0)
+        }
+        best_end = min(ends, key=ends.__getitem__)
+        if ends[best_end] < min(sides.values()):
+            self.approach = best_end
+        elif abs(sides[near_side] - sides[-near_side]) < SIDE_TIE_M:
+            self.approach = Approach(near_side if self.rng.random() < 0.7 else -near_side)
+        else:
+            self.approach = Approach(min(sides, key=sides.__getitem__))
         self.route: list[np.ndarray] | None = None
         self.mode = ""
         self.turn_sign = 1.0
         self.transport_axis: int | None = None
 
-    def _side_cost(self, state: PlanarState, side: float) -> float:
-        """Route length (m) of the block to the staging point of ``side``; crowded sides cost more."""
+    def _options(self) -> list[Approach]:
+        return [Approach(side, end) for side in (1.0, -1.0) for end in (0.0, 1.0, -1.0)]
+
+    def _cost(self, state: PlanarState, approach: Approach) -> float:
+        """Route length (m) of the block to the staging point of ``approach``; crowded ones cost more."""
+        assert self.task is not None and self.task.target_index is not None
+        route = block_route(
+            state,
+            self.source,
+            self._staging(state, approach),
+            self._route_region(),
+            self.rng,
+            [i for i in range(state.n_objects) if i != self.source],
+        )
+        crowded = CROWDED_COST_M if self._crowded(state, approach) else 0.0
+        return path_length(state.object_poses[self.source, :2], np.array(route)) + crowded
+
+    def _reconsider(self, state: PlanarState) -> None:
+        """When the chosen approach has become crowded (the target or a neighbour moved), take
+        the cheapest one that is not."""
+        if not self._crowded(state, self.approach):
+            return
+        cost = {a: self._cost(state, a) + (END_COST_M if a.end else 0.0) for a in self._options()}
+        best = min(cost, key=cost.__getitem__)
+        if best != self.approach and not self._crowded(state, best):
+            self.stats.count("approach_changed")
+            self.approach = best
+
+    def _slot(self, state: PlanarState, approach: Approach) -> tuple[np.ndarray, np.ndarray]:
+        """The goal centre (2,) and the unit direction (2,) of the way in of ``approach``."""
         assert self.task is not None and self.task.target_index is not None
         tgt, src = state.box(self.task.target_index), state.box(self.source)
-        goal, normal = slot_pose(tgt, src, side, self.shift_m)
-        staging = goal + normal * STAGING_M
-        obstacles = [i for i in range(state.n_objects) if i != self.source]
-        route = block_route(state, self.source, staging, self._route_region(), self.rng, obstacles)
-        return path_length(src.center, np.array(route)) + (
-            CROWDED_COST_M if self._crowded(state, side) else 0.0
-        )
+        goal, _ = slot_pose(tgt, src, approach.side, self.shift_m)
+        return goal, approach.direction(tgt)
+
+    def _staging(self, state: PlanarState, approach: Approach) -> np.ndarray:
+        goal, out = self._slot(state, approach)
+        return goal + out * approach.staging_m
 
     def _route_region(self) -> Workspace:
         """Where the block's route may run: well inside the workspace (room to push from behind)."""
         return self.workspace.shrunk(ROUTE_INSET_M)
 
-    def _crowded(self, state: PlanarState, side: float) -> bool:
-        """Whether the staging area of ``side`` holds another block or lies off the reachable workspace."""
+    def _crowded(self, state: PlanarState, approach: Approach) -> bool:
+        """Whether the block's way in of ``approach`` (from its staging point into the slot) holds
+        another block, or the staging point lies off the reachable workspace."""
         assert self.task is not None and self.task.target_index is not None
-        tgt, src = state.box(self.task.target_index), state.box(self.source)
-        goal, normal = slot_pose(tgt, src, side, self.shift_m)
-        staging = goal + normal * STAGING_M
+        src = state.box(self.source)
+        goal, out = self._slot(state, approach)
+        staging = goal + out * approach.staging_m
         if not self.workspace.shrunk(EDGE_MARGIN_M).contains(staging):
             return True
         lane = Box(
-            *(goal + normal * 0.5 * STAGING_M),
-            tgt.theta,
-            src.half_length_m,
-            0.5 * STAGING_M + src.half_width_m,
+            *(goal + out * 0.5 * approach.staging_m),
+            math.atan2(out[1], out[0]),
+            0.5 * approach.staging_m + approach.half_extent_along(src),
+            approach.half_extent_across(src),
         )
         others = state.boxes(exclude=(self.source, self.task.target_index))
         return any(float(lane.signed_distance(b.corners()).min()) < 0.0 for b in others)
@@ -143,49 +221,73 @@ class GroupingExpert(PushingExpert):
     def intent(self, state: PlanarState) -> PushIntent:
         assert self.task is not None and self.task.target_index is not None
         tgt, src = state.box(self.task.target_index), state.box(self.source)
-        goal, normal = slot_pose(tgt, src, self.side, self.shift_m)
+        goal, way_out = self._slot(state, self.approach)
         rel = src.center - goal
-        out, along = float(rel @ normal), float(rel @ tgt.axes[0])
+        out, lateral = float(rel @ way_out), float(rel @ perp(way_out))
+        staging = goal + way_out * self.approach.staging_m
         turn = angle_diff_mod_pi(tgt.theta, src.theta)
         if abs(turn) > TURN_RAD[0] or (self.mode == "turn" and abs(turn) > TURN_RAD[1]):
             if self.mode != "turn":
                 self.mode = "turn"
-                self.turn_sign = self._turn_sign(state, src, goal + normal * STAGING_M)
+                self.turn_sign = self._turn_sign(state, src, staging)
             return PushIntent(self.turn_sign * src.axes[1], TURN_SPEED_M_S, 0.05 * abs(turn), turn, True)
-        on_line = LINE_OUT_M[0] < out < LINE_OUT_M[1] and abs(along) < LINE_ALONG_M + LINE_FUNNEL * out
+        along_max, funnel = (
+            (LINE_ALONG_END_M, LINE_FUNNEL_END) if self.approach.end else (LINE_ALONG_M, LINE_FUNNEL)
+        )
+        on_line = LINE_OUT_M[0] < out < LINE_OUT_M[1] and abs(lateral) < along_max + funnel * out
         if on_line and self._lane_clear(state, src, goal):
             self.route = None
-            if out < PRESS_OUT_M and abs(along) < PRESS_ALONG_M:
+            if out < PRESS_OUT_M and abs(lateral) < PRESS_ALONG_M:
                 self.mode = "press"
-                dist = float(np.linalg.norm(rel))
-                direction = unit(goal - src.center) if dist > 1e-3 else -normal
-                return PushIntent(direction, PRESS_SPEED_M_S, out + abs(along), turn, sides_only=True)
+                return self._press(src, goal, way_out, out, lateral, turn)
             self.mode = "pursue"
-            return self._pursue(src, goal, normal, out, along, turn)
+            return self._pursue(src, goal, way_out, out, lateral, turn)
         if self.mode != "transport":
             self.mode, self.route = "transport", None  # (re-)enter: plan a new route
             self.transport_axis = None
-        intent = self._transport(state, goal + normal * STAGING_M)
+            self._reconsider(state)
+            goal, way_out = self._slot(state, self.approach)
+            staging = goal + way_out * self.approach.staging_m
+        intent = self._transport(state, staging)
         # Keep the yaw: push along one of the block's own axes (a face straight on), the one
-        # nearest the route, kept until the route turns well away from it (no face flip-flop).
+        # nearest the route, kept until the route turns well away from it (no face flip-flop);
+        # never an axis that sweeps the block into another one (the target included).
         axes = [src.axes[0], src.axes[1], -src.axes[0], -src.axes[1]]
         cos = [float(a @ intent.direction) for a in axes]
-        if self.transport_axis is None or cos[self.transport_axis] < math.cos(AXIS_KEEP_RAD):
-            self.transport_axis = int(np.argmax(cos))
+        clear = [c > 0.0 and self._sweep_clear(state, src, a) for a, c in zip(axes, cos, strict=True)]
+        keep = self.transport_axis
+        if keep is None or cos[keep] < math.cos(AXIS_KEEP_RAD) or not clear[keep]:
+            options = [k for k in range(4) if clear[k]]
+            if not options:  # every axis towards the route is blocked: steer round freely
+                self.transport_axis = None
+                return intent
+            self.transport_axis = max(options, key=cos.__getitem__)
         return PushIntent(axes[self.transport_axis], intent.speed_m_s, intent.progress_m, turn)
 
-    def _pursue(
-        self, src: Box, goal: np.ndarray, normal: np.ndarray, out: float, along: float, turn: float
+    def _press(
+        self, src: Box, goal: np.ndarray, way_out: np.ndarray, out: float, lateral: float, turn: float
     ) -> PushIntent:
-        """Push the block broadside towards a point ``LOOKAHEAD_M`` ahead on the approach line
-        (the line out from the slot along the side's normal): the broadside push steers the block
-        square to its travel, so it arrives on the line already parallel to the target."""
-        aim = goal + normal * max(out - LOOKAHEAD_M, PRESS_OUT_M * 0.5)
+        """Push the block into the slot, turning it to the target's yaw. A block still turned
+        from the target by ``turn`` reaches ``half_length * |sin(turn)|`` further towards it
+        (its corner leads), so it is aimed that much short of the slot: the corner touches the
+        target's side and the block turns flush against it instead of shoving the target."""
+        short = 0.0 if self.approach.end else src.half_length_m * abs(math.sin(turn))
+        aim = goal + way_out * short
         to = aim - src.center
-        direction = unit(to) if np.linalg.norm(to) > 1e-4 else -normal
-        rotation = turn  # turn to the target's yaw (mod pi) on the way in
+        direction = unit(to) if np.linalg.norm(to) > 1e-3 else -way_out
+        progress = max(out - short, 0.0) + abs(lateral) + 0.05 * abs(turn)
+        return PushIntent(direction, PRESS_SPEED_M_S, progress, turn, sides_only=not self.approach.end)
+
+    def _pursue(
+        self, src: Box, goal: np.ndarray, way_out: np.ndarray, out: float, lateral: float, turn: float
+    ) -> PushIntent:
+        """Push the block towards a point ``LOOKAHEAD_M`` ahead on the approach line (out from
+        the slot along the way in), turning it to the target's yaw (mod pi) on the way."""
+        aim = goal + way_out * max(out - LOOKAHEAD_M, PRESS_OUT_M * 0.5)
+        to = aim - src.center
+        direction = unit(to) if np.linalg.norm(to) > 1e-4 else -way_out
         speed = float(np.clip(0.02 + 0.5 * out, 0.03, self.cfg.push_speed_m_s))
-        return PushIntent(direction, speed, out + abs(along) + 0.05 * abs(turn), rotation)
+        return PushIntent(direction, speed, out + abs(lateral) + 0.05 * abs(turn), turn)
 
     def _lane_clear(self, state: PlanarState, src: Box, goal: np.ndarray) -> bool:
         """Whether the block can travel from where it is to the slot without sweeping another block."""
@@ -198,7 +300,7 @@ class GroupingExpert(PushingExpert):
             *(0.5 * (src.center + goal)),
             math.atan2(d[1], d[0]),
             0.5 * length,
-            src.half_length_m + 0.005,
+            self.approach.half_extent_across(src) + 0.005,
         )
         others = state.boxes(exclude=(self.source, self.task.target_index))
         return all(float(lane.signed_distance(b.corners()).min()) > 0.0 for b in others)
@@ -227,7 +329,14 @@ class GroupingExpert(PushingExpert):
         to = self.route[0] - p
         direction = unit(to) if np.linalg.norm(to) > 1e-4 else unit(staging - p + 1e-9)
         speed = float(np.clip(0.02 + 0.5 * remaining, 0.03, self.cfg.push_speed_m_s))
-        return PushIntent(direction, speed, progress_m=remaining + STAGING_M)
+        return PushIntent(direction, speed, progress_m=remaining + self.approach.staging_m)
+
+    def _sweep_clear(self, state: PlanarState, src: Box, direction: np.ndarray) -> bool:
+        """Whether the block can travel ``SWEEP_M`` along ``direction`` (its yaw held) without
+        coming within ``SWEEP_GAP_M`` of another block."""
+        others = state.boxes(exclude=(self.source,))
+        path = [src.center + direction * d for d in np.linspace(0.01, SWEEP_M, 3)]
+        return all(box_gap(src.moved(*c, src.theta), o) > SWEEP_GAP_M for c in path for o in others)
 
     def _turn_sign(self, state: PlanarState, src: Box, aim: np.ndarray) -> float:
         """Which way (+-1 along the block's short axis) to push a block being turned: towards

@@ -26,6 +26,8 @@ class SingulationExpert(PushingExpert):
     """Push the source block along ``task.direction_xy`` until it is isolated."""
 
     task_name = "singulation"
+    guards_edges = False
+    """Its end points may lie as little as the scene's reach margin (3 cm) inside the workspace."""
 
     def __init__(self, *args, clearance_r_m: float = 0.10, **kwargs) -> None:
         super().__init__(*args, **kwargs)

@@ -94,3 +94,13 @@ def test_bf16_autocast_trains(tmp_path: Path):
     cfg = compose_config("train", [*TINY, "debug=fdr", "trainer.precision=bf16-mixed"], output_dir=tmp_path)
     metrics = train(cfg)
     assert math.isfinite(metrics["train/loss"])
+
+
+def test_last_checkpoint_holds_the_final_step_even_mid_epoch(tmp_path: Path):
+    """max_steps=6 stops in the middle of the second 4-step epoch: last.ckpt is step 6, not 4, and
+    the monitored best checkpoint is kept beside it."""
+    metrics, out = _run(tmp_path, "run", ["trainer.max_steps=6"])
+    last = torch.load(metrics["last_checkpoint"], map_location="cpu", weights_only=False)
+    assert metrics["global_step"] == 6 and last["global_step"] == 6
+    assert Path(metrics["best_checkpoint"]).name.startswith("step_")
+    assert sorted(p.name for p in (out / "checkpoints").glob("last*")) == ["last.ckpt"]

@@ -74,7 +74,20 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     ckpt = trainer.checkpoint_callback
     if ckpt is not None:
         metrics["best_checkpoint"] = ckpt.best_model_path or None
-        last = Path(ckpt.dirpath or ".") / "last.ckpt"
-        metrics["last_checkpoint"] = str(last) if last.exists() else None
+        metrics["last_checkpoint"] = save_final_checkpoint(trainer, Path(ckpt.dirpath or "."))
     metrics["global_step"] = trainer.global_step
     return metrics
+
+
+def save_final_checkpoint(trainer: L.Trainer, dirpath: Path) -> str | None:
+    """Write ``dirpath/last.ckpt`` with the weights the run ended with (EMA included).
+
+    Checkpoint callbacks save at validation/epoch ends; a run that stops on ``max_steps`` in the
+    middle of an epoch would otherwise leave a ``last.ckpt`` that is up to an epoch old. Returns the
+    path, or None when checkpointing is off (``fast_dev_run``).
+    """
+    if trainer.fast_dev_run or trainer.global_step == 0:
+        return None
+    path = dirpath / "last.ckpt"
+    trainer.save_checkpoint(path)  # atomic (AtomicCheckpointIO), rank 0 only
+    return str(path)

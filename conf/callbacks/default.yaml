@@ -6,7 +6,16 @@ model_checkpoint:
   monitor: ${monitor}
   mode: min
   save_top_k: 1
-  save_last: true
+  # Lightning >= 2.6 updates `last.ckpt` of a monitored checkpoint only when the monitor improves,
+  # so the latest weights get their own callback below (and upp.train saves them at the end).
+  save_last: false
+last_checkpoint:
+  _target_: lightning.pytorch.callbacks.ModelCheckpoint
+  dirpath: ${paths.output_dir}/checkpoints
+  filename: last
+  monitor: null
+  save_top_k: 1
+  enable_version_counter: false
 lr_monitor:
   _target_: lightning.pytorch.callbacks.LearningRateMonitor
   logging_interval: step

@@ -67,6 +67,7 @@ class _Plan:
     source_pose: np.ndarray  # (3,) block pose when planned
     angle_rad: float  # push angle when planned
     offset_bias_m: float = 0.0  # kept shift of the contact from the intent's offset
+    sides_only: bool = False  # planned for an intent that asked for a long side
 
 
 @dataclass
@@ -460,6 +461,7 @@ class PushingExpert(ABC):
                 np.array([box.x, box.y, box.theta]),
                 angle,
                 bias,
+                intent.sides_only,
             )
         return None
 
@@ -489,7 +491,8 @@ class PushingExpert(ABC):
         if push_angle(box, face, intent.direction) > max(limit, self.plan.angle_rad + 0.17):
             self._start_retreat(state, "face_turned")
             return None
-        if intent.sides_only and face in END_FACES:
+        if intent.sides_only and self.plan.sides_only and face in END_FACES:
+            # (a plan for the skill's alternative intent may push an end)
             self._start_retreat(state, "needs_side")
             return None
         if self._traps(box, -face_normal(box, face)):

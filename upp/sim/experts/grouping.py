@@ -88,6 +88,8 @@ another block in the next ``SWEEP_M``."""
 SWITCH_M = 0.03
 """Aim at the next route point once the block's centre is this close to the current one."""
 PRESS_SPEED_M_S = 0.04
+PRESS_MIN_M = 0.005
+"""A block at (or inside) its aimed distance from the slot is still pressed towards it this much."""
 
 
 def slot_pose(target: Box, source: Box, side: float, shift_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -248,17 +250,21 @@ class GroupingExpert(PushingExpert):
             self._reconsider(state)
             goal, way_out = self._slot(state, self.approach)
             staging = goal + way_out * self.approach.staging_m
-        intent = self._transport(state, staging)
-        # Keep the yaw: push along one of the block's own axes (a face straight on), the one
-        # nearest the route, kept until the route turns well away from it (no face flip-flop);
-        # never an axis that sweeps the block into another one (the target included).
+        return self._along_axis(state, src, self._transport(state, staging), turn)
+
+    def _along_axis(self, state: PlanarState, src: Box, intent: PushIntent, turn: float) -> PushIntent:
+        """``intent`` with the yaw kept: pushed along one of the block's own axes (a face straight
+        on), the one nearest the wanted direction, kept until the direction turns well away from
+        it (no face flip-flop); never an axis that sweeps the block into another one (the target
+        included). A block held at its yaw can only travel along its axes, so a route off them
+        is followed in a zig-zag (as an operator does)."""
         axes = [src.axes[0], src.axes[1], -src.axes[0], -src.axes[1]]
         cos = [float(a @ intent.direction) for a in axes]
         clear = [c > 0.0 and self._sweep_clear(state, src, a) for a, c in zip(axes, cos, strict=True)]
         keep = self.transport_axis
         if keep is None or cos[keep] < math.cos(AXIS_KEEP_RAD) or not clear[keep]:
             options = [k for k in range(4) if clear[k]]
-            if not options:  # every axis towards the route is blocked: steer round freely
+            if not options:  # every axis towards the aim is blocked: steer round freely
                 self.transport_axis = None
                 return intent
             self.transport_axis = max(options, key=cos.__getitem__)
@@ -272,9 +278,10 @@ class GroupingExpert(PushingExpert):
         (its corner leads), so it is aimed that much short of the slot: the corner touches the
         target's side and the block turns flush against it instead of shoving the target."""
         short = 0.0 if self.approach.end else src.half_length_m * abs(math.sin(turn))
-        aim = goal + way_out * short
-        to = aim - src.center
-        direction = unit(to) if np.linalg.norm(to) > 1e-3 else -way_out
+        # Never away from the target: a block already that close is pressed gently on (its
+        # corner against the target's side turns it flush).
+        to = -way_out * max(out - short, PRESS_MIN_M) - perp(way_out) * lateral
+        direction = unit(to)
         progress = max(out - short, 0.0) + abs(lateral) + 0.05 * abs(turn)
         return PushIntent(direction, PRESS_SPEED_M_S, progress, turn, sides_only=not self.approach.end)
 

@@ -68,6 +68,7 @@ class _Plan:
     angle_rad: float  # push angle when planned
     offset_bias_m: float = 0.0  # kept shift of the contact from the intent's offset
     sides_only: bool = False  # planned for an intent that asked for a long side
+    edge_guarded: bool = True  # stops short of trapping the block at the edge (see _traps)
 
 
 @dataclass
@@ -196,12 +197,23 @@ class PushingExpert(ABC):
             return None
         return PushIntent(self.recovery_dir, self.cfg.engage_speed_m_s, self.cfg.recovery_push_m - moved)
 
+    def _inward(self, box: Box) -> np.ndarray | None:
+        """Unit direction (2,) away from the workspace edges within ``EDGE_BAND_M`` of the block's
+        centre (along an edge's normal, or between two at a corner); None away from the edges."""
+        ws, c = self.workspace, box.center
+        n = np.array(
+            [
+                float(c[0] - ws.x_min < EDGE_BAND_M) - float(ws.x_max - c[0] < EDGE_BAND_M),
+                float(c[1] - ws.y_min < EDGE_BAND_M) - float(ws.y_max - c[1] < EDGE_BAND_M),
+            ]
+        )
+        return unit(n) if np.any(n) else None
+
     def _recoverable(self, box: Box) -> bool:
-        """Whether the EE can reach some face of ``box`` that pushes it towards the workspace centre."""
-        to_centre = self.workspace.center - box.center
-        if np.linalg.norm(to_centre) < 1e-3:
+        """Whether the EE can reach some face of ``box`` that pushes it away from the near edges."""
+        inward = self._inward(box)
+        if inward is None:
             return True
-        inward = unit(to_centre)
         for face in range(4):
             if float(-face_normal(box, face) @ inward) < RECOVERY_COS:
                 continue
@@ -213,9 +225,8 @@ class PushingExpert(ABC):
     def _traps(self, box: Box, push: np.ndarray) -> bool:
         """Whether pushing ``box`` (in the edge band) a little further along the unit ``push``
         leaves the EE no face to push it back from (see ``EDGE_LOOKAHEAD_M``)."""
-        if not self.guards_edges or self.workspace.shrunk(EDGE_BAND_M).contains(box.center):
-            return False
-        if float(push @ (self.workspace.center - box.center)) >= 0.0:
+        inward = self._inward(box) if self.guards_edges else None
+        if inward is None or float(push @ inward) >= 0.0:
             return False
         ahead = box.center + push * EDGE_LOOKAHEAD_M
         return not self._recoverable(box.moved(ahead[0], ahead[1], box.theta))
@@ -320,6 +331,9 @@ class PushingExpert(ABC):
                 # No face suits the push (the block is against the workspace edge or boxed in):
                 # first push it a little towards the middle of the workspace.
                 self.plan = self._plan_recovery(state, intent)
+            if self.plan is None and self.guards_edges:
+                # Nothing else moves the block: better a push towards the edge than none.
+                self.plan = self._plan_contact(state, intent, guard_edges=False)
             if self.plan is None:
                 self.stats.plan_failures += 1
                 return None
@@ -367,6 +381,7 @@ class PushingExpert(ABC):
         side_max_rad: float,
         end_max_rad: float,
         spread: bool = False,
+        guard_edges: bool = True,
     ) -> list[tuple[float, Contact]]:
         """Reachable contacts whose push angle is within the limits, with sampling weights: around
         the offset the intent asks for, or (``spread``) anywhere along the face, for when that
@@ -379,7 +394,7 @@ class PushingExpert(ABC):
             is_end = face in END_FACES
             if (is_end and intent.sides_only) or angle > (end_max_rad if is_end else side_max_rad):
                 continue
-            if self._traps(box, -face_normal(box, face)):
+            if guard_edges and self._traps(box, -face_normal(box, face)):
                 continue
             weight = math.cos(angle) ** 2 * (self.cfg.end_face_weight if is_end else 1.0) + 1e-3
             if face in self.avoid_faces:
@@ -414,19 +429,26 @@ class PushingExpert(ABC):
             or self.footprint.clearance(at_xy, yaw, others) < limit
         )
 
-    def _plan_contact(self, state: PlanarState, intent: PushIntent) -> _Plan | None:
-        """Choose a contact (seeded, weighted) and a collision-free path to its pre-contact pose."""
+    def _plan_contact(self, state: PlanarState, intent: PushIntent, guard_edges: bool = True) -> _Plan | None:
+        """Choose a contact (seeded, weighted) and a collision-free path to its pre-contact pose;
+        with ``guard_edges`` none that would trap the block at the workspace edge."""
         tiers = (
             (self.cfg.side_max_angle_rad, self.cfg.end_max_angle_rad),
             (self.cfg.fallback_side_max_angle_rad, self.cfg.fallback_end_max_angle_rad),
         )
+        plan = None
         for side_max, end_max in tiers:
-            plan = self._plan_among(state, intent, self._candidate_contacts(state, intent, side_max, end_max))
+            cands = self._candidate_contacts(state, intent, side_max, end_max, guard_edges=guard_edges)
+            plan = self._plan_among(state, intent, cands)
             if plan is not None:
-                return plan
-        side_max, end_max = tiers[-1]
-        spread = self._candidate_contacts(state, intent, side_max, end_max, spread=True)
-        return self._plan_among(state, intent, spread, keep_offset=True)
+                break
+        if plan is None:
+            side_max, end_max = tiers[-1]
+            spread = self._candidate_contacts(state, intent, side_max, end_max, True, guard_edges)
+            plan = self._plan_among(state, intent, spread, keep_offset=True)
+        if plan is not None:
+            plan.edge_guarded = guard_edges
+        return plan
 
     def _plan_among(
         self,
@@ -495,7 +517,7 @@ class PushingExpert(ABC):
             # (a plan for the skill's alternative intent may push an end)
             self._start_retreat(state, "needs_side")
             return None
-        if self._traps(box, -face_normal(box, face)):
+        if self.plan.edge_guarded and self._traps(box, -face_normal(box, face)):
             self._start_retreat(state, "at_edge")
             self.recover_next = True
             return None

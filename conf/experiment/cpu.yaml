@@ -1,10 +1,11 @@
 # @package _global_
 # run with: upp-train experiment=cpu data.root=outputs/datasets/small
-# The CPU preset: object poses (low-dim encoder) + prompt, a 4 x 128 DiT, at 96 x 128 images for
-# the rollout videos. See README "Choosing the cpu preset" for the measurements behind it.
+# The CPU preset: object tokens (object poses projected into the prompt's image frame,
+# upp.models.object_encoder) + prompt, chunk-relative actions, a 4 x 128 DiT, at 96 x 128 images for
+# the rollout videos. See README "The cpu preset" for the measurements behind it.
 defaults:
   - override /data: lerobot
-  - override /model/encoder: lowdim
+  - override /model/encoder: objects
   - override /model/objective: flow_matching
   - override /model/conditioning: prompt
   - override /trainer: cpu
@@ -22,6 +23,9 @@ data:
   batch_size: 64
   num_workers: 0
 model:
+  # Positions relative to the current EE position: absolute poses let the model copy the current
+  # pose (expert commands sit ~7 mm from it); measured better on Table I (README).
+  action_frame: relative
   denoiser:
     hidden_dim: 128
     depth: 4

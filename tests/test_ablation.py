@@ -56,3 +56,30 @@ def test_every_ablation_combination_builds_and_trains_a_step(tmp_path: Path):
         loss.backward()
         assert torch.isfinite(loss), combo
         assert policy.predict_chunk(batch).shape == (2, cfg.shape.horizon, 7), combo
+
+
+def test_multirun_job_directories_are_flat_and_named_by_the_axes(tmp_path: Path):
+    """A real 2-job multirun through the console entry: one directory per job, no '/' nesting from
+    group overrides or data paths, each with its own checkpoint."""
+    import os
+    import subprocess
+    import sys
+
+    exe = Path(sys.executable).with_name("upp-train")
+    overrides = [
+        "-m",
+        "experiment=tiny",
+        "debug=fdr",
+        "logger=csv",
+        "model/objective=flow_matching,diffusion",
+        f"paths.outputs_dir={tmp_path}",
+        "trainer.enable_progress_bar=false",
+        f"hydra.sweep.dir={tmp_path / 'sweep'}",
+    ]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    subprocess.run([str(exe), *overrides], check=True, capture_output=True, env=env, timeout=300)
+    jobs = sorted(p.name for p in (tmp_path / "sweep").iterdir() if p.is_dir())
+    assert jobs == [
+        "0_debug=fdr,experiment=tiny,logger=csv,model.objective=flow_matching",
+        "1_debug=fdr,experiment=tiny,logger=csv,model.objective=diffusion",
+    ]

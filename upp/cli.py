@@ -10,9 +10,18 @@ import os
 from pathlib import Path
 
 import hydra
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 CONFIG_DIR = os.environ.get("UPP_CONFIG_DIR", str(Path(__file__).resolve().parent.parent / "conf"))
+
+
+def path_slug(text: str) -> str:
+    """One path component from an override string: ``model/objective=diffusion`` ->
+    ``model.objective=diffusion`` (multirun job directories; see ``conf/hydra/default.yaml``)."""
+    return str(text).replace("/", ".")
+
+
+OmegaConf.register_new_resolver("upp_slug", path_slug, replace=True)
 
 
 def _check_config_dir() -> None:

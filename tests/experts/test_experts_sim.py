@@ -18,7 +18,7 @@ from upp.sim.experts import ExpertConfig, make_expert
 from upp.sim.experts.rollout import env_state_vector, expert_rng, planar_state, run_expert_episode
 
 SEEDS = range(100, 110)
-# Required successes out of 10 (the 90% bar; 10/10 measured for each skill). Grouping is
+# Required successes out of 10 (the 90% bar; grouping 10/10 measured here). Grouping is
 # still below 95% over seeds 0-199 (see scripts/bench_experts.py).
 MIN_SUCCESS = {"displacement": 9, "grouping": 9, "singulation": 9}
 

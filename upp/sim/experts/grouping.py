@@ -9,18 +9,22 @@ one error at a time, most important first:
    block sliding sideways towards the staging point (unless another block or the workspace edge
    is that way), until the yaw matches the target's (mod pi);
 2. *transport*: push the block, its yaw held, along a clear route (around the other blocks and the
-   target, well inside the workspace) to a staging point ``STAGING_M`` out from the slot; with the
-   yaw held the block can only travel along its own axes, so it is pushed along the axis nearest
-   the route (kept with hysteresis) and zig-zags along a route off its axes;
-3. *pursue*: once the block is out from the slot and within a funnel around the approach line (the
-   line out from the slot along the side's normal) with nothing in the way, push it towards a
+   target, well inside the workspace) to a staging point out from the slot; with the yaw held the
+   block can only travel along its own axes, so it is pushed along the axis nearest the route
+   (kept with hysteresis, never one that sweeps it into another block) and zig-zags along a route
+   off its axes;
+3. *pursue*: once the block is out from the slot and within a funnel around the approach line
+   (the line out from the slot along the way in) with nothing in the way, push it towards a
    point ``LOOKAHEAD_M`` ahead on that line, correcting the yaw on the way;
-4. *press*: on the line and close, push a long side into the slot; flush contact with the target's
-   side finishes the alignment.
+4. *press*: on the line and close, push it into the slot, aimed short by the reach of its leading
+   corner while still turned; flush contact with the target's side finishes the alignment.
 
-The side is the one whose staging point the block reaches by the shorter clear route (crowded or
-unreachable sides cost more; a near tie is broken at random), and the slot's position along the
-target is drawn per episode from the expert's seeded generator, so demonstrations vary.
+The way in (:class:`Approach`) is straight in along a side's normal, the block broadside, or,
+when the area out from both sides is crowded or off the workspace, sliding along the target from
+beyond one of its ends, the block end-on. The one whose staging point the block reaches by the
+shortest clear route is taken (crowded ones cost more, end approaches a little more; a near tie
+between the sides is broken at random), re-chosen if it becomes crowded, and the slot's position
+along the target is drawn per episode from the expert's seeded generator, so demonstrations vary.
 """
 
 from __future__ import annotations
@@ -75,12 +79,14 @@ TURN_ROOM_M = 0.08
 """Room needed on the side a block is turned towards."""
 PRESS_OUT_M = 0.06
 PRESS_ALONG_M = 0.02
-PRESS_TURN_RAD = math.radians(25.0)
-"""Close to the slot, on the line and about parallel: press straight into the slot."""
+"""Close to the slot (``PRESS_OUT_M`` out, ``PRESS_ALONG_M`` off the line): press it in."""
 AXIS_KEEP_RAD = math.radians(70.0)
 """In transport the block is pushed along one of its own axes (yaw held), the one nearest the
 route, until the route turns this far from it: a direction off the axes made the pusher flip
 between two faces, each push sliding the block along the face normal, not the route."""
+AXIS_MIN_COS = 0.25
+"""An axis further than about 75 degrees from the route is never taken (pushing across the route,
+now one way, now the other, made no progress where the useful axis was blocked)."""
 SWEEP_M = 0.03
 SWEEP_GAP_M = 0.003
 """In transport the block is not pushed along an axis that brings it within ``SWEEP_GAP_M`` of
@@ -260,7 +266,9 @@ class GroupingExpert(PushingExpert):
         is followed in a zig-zag (as an operator does)."""
         axes = [src.axes[0], src.axes[1], -src.axes[0], -src.axes[1]]
         cos = [float(a @ intent.direction) for a in axes]
-        clear = [c > 0.0 and self._sweep_clear(state, src, a) for a, c in zip(axes, cos, strict=True)]
+        clear = [
+            c > AXIS_MIN_COS and self._sweep_clear(state, src, a) for a, c in zip(axes, cos, strict=True)
+        ]
         keep = self.transport_axis
         if keep is None or cos[keep] < math.cos(AXIS_KEEP_RAD) or not clear[keep]:
             options = [k for k in range(4) if clear[k]]

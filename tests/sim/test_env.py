@@ -30,7 +30,18 @@ def test_observation_matches_the_space(env: PushEnv):
     assert info["tick"] == 0 and not info["success"] and info["failure"] == ""
 
 
-INFO_KEYS = {"object_poses", "tipped", "off_table", "prompt", "task", "success", "failure", "errors", "tick"}
+INFO_KEYS = {
+    "object_poses",
+    "tipped",
+    "off_table",
+    "prompt",
+    "task",
+    "success",
+    "failure",
+    "errors",
+    "tick",
+    "max_ticks",
+}
 
 
 def test_info_carries_exactly_the_documented_keys(env: PushEnv):

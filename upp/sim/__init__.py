@@ -23,8 +23,10 @@ Configuration (``upp.sim.config``; built by Hydra from ``conf/env/*.yaml`` via `
               workspace_x_m=(0.15, 0.45), workspace_y_m=(-0.30, 0.30),
               table_x_m=(-0.05, 0.65), table_y_m=(-0.45, 0.45), ee_height_m=0.008,
               max_step_m=0.02, max_yaw_step_rad=0.2, physics_dt_s=0.002, control_hz=10.0,
-              time_limit_s=30.0, terminate_on_success=True, scene="train/mixed", scene_split="train")
-        .substeps (50 physics steps a tick)  .max_ticks (300)  .image_size ((W, H) = (320, 240))
+              time_limit_s=30.0, time_factor_by_task={"grouping": 2.0},
+              terminate_on_success=True, scene="train/mixed", scene_split="train")
+        .substeps (50 physics steps a tick)  .max_ticks (300, the default bound)
+        .time_limit_for(task) / .max_ticks_for(task) (grouping: 60 s = 600 ticks)  .image_size ((W, H))
     CameraConfig(ref_width_px=640, ref_height_px=480, fx_px, fy_px, cx_px, cy_px,  # intrinsics at ref size
                  pos_m, lookat_m, up, attach="world" | "ee")   # pose in the world or the EE frame
     GripperConfig(finger_gap_m=0.012, finger_width_m=0.022, finger_thickness_m=0.010,
@@ -75,7 +77,7 @@ Environment (``upp.sim.env``)::
           keys.STATE: (7,) float32 measured EE pose (the gripper body; qw >= 0)}
     reward: 1.0 on a tick where the goal predicate holds, else 0.0 (success is the metric).
     terminated: failure (an object tipped / left the table), or success if terminate_on_success.
-    truncated: the time limit (max_ticks ticks) was reached without termination.
+    truncated: the episode's time limit (info["max_ticks"] ticks, per task) was reached without termination.
     info keys (reset and step):
         "object_poses"   (N, 3) float64 [x_m, y_m, theta_rad]
         "tipped"         (N,) bool     long axis tilted > tipped_tilt_rad, or lifted > lifted_m
@@ -86,6 +88,7 @@ Environment (``upp.sim.env``)::
         "failure"        str           "" | "tipped" | "off_table"
         "errors"         dict[str, float], the task's continuous errors (ERROR_KEYS[task])
         "tick"           int           control ticks since reset
+        "max_ticks"      int           this episode's time limit in ticks (EnvConfig.max_ticks_for(task))
       step only:
         "action_applied" (7,) float64  the pose target commanded after projection and clipping
         "action_changed" dict[str, bool] with keys "height", "tilt", "workspace", "step",

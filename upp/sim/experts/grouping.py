@@ -53,6 +53,8 @@ END_COST_M = 0.15
 ways in are crowded or off the workspace."""
 EDGE_MARGIN_M = 0.04
 """The staging point keeps this far inside the EE workspace (room for the pusher behind it)."""
+EE_ROOM_M = 0.01
+"""Slack beyond the pusher's radius behind the block at the staging point, inside the workspace."""
 SIDE_TIE_M = 0.03
 """Route lengths to the two sides' staging points this close count as a tie (either side)."""
 CROWDED_COST_M = 0.3
@@ -214,7 +216,10 @@ class GroupingExpert(PushingExpert):
         src = state.box(self.source)
         goal, out = self._slot(state, approach)
         staging = goal + out * approach.staging_m
-        if not self.workspace.shrunk(EDGE_MARGIN_M).contains(staging):
+        # The EE must also fit behind the block at the staging point (an end approach's block
+        # reaches much further out than a broadside one's).
+        behind = staging + out * (approach.half_extent_along(src) + self.footprint.radius_m + EE_ROOM_M)
+        if not self.workspace.shrunk(EDGE_MARGIN_M).contains(staging) or not self.workspace.contains(behind):
             return True
         lane = Box(
             *(goal + out * 0.5 * approach.staging_m),

@@ -10,7 +10,7 @@ import pytest
 
 from upp.sim.config import EnvConfig
 from upp.sim.experts import make_expert
-from upp.sim.experts.grouping import Approach
+from upp.sim.experts.grouping import EDGE_MARGIN_M, Approach
 from upp.sim.experts.state import PlanarState
 from upp.sim.spec import TaskSpec
 
@@ -96,3 +96,20 @@ def test_grouping_press_never_pushes_away_from_the_target():
     assert float(expert._press(far, goal, way_out, 0.05, 0.0, turn).progress_m) == pytest.approx(
         0.05 - HALF[0] * math.sin(turn) + 0.05 * turn
     )
+
+
+def test_grouping_end_approach_is_crowded_where_the_ee_cannot_stand_behind_the_block():
+    # The target lies along x in the middle: each end approach's staging point (10 cm beyond the
+    # slot) is inside the workspace, but the block end-on there reaches 6 cm further out, and the
+    # EE behind it would stand past the x edge.
+    state = _grouping_state([[0.30, 0.0, 0.0], [0.30, -0.15, 0.0]])
+    expert = make_expert("grouping", CFG, rng=np.random.default_rng(0))
+    expert.reset(state, TaskSpec("grouping", 1, target_index=0))
+    inner = expert.workspace.shrunk(EDGE_MARGIN_M)
+    for end in (1.0, -1.0):
+        approach = Approach(1.0, end)
+        assert inner.contains(expert._staging(state, approach))
+        assert expert._crowded(state, approach)
+    # Moved 6 cm towards -x, its +x end leaves room behind the block.
+    near = _grouping_state([[0.24, 0.0, 0.0], [0.24, -0.15, 0.0]])
+    assert not expert._crowded(near, Approach(1.0, 1.0))

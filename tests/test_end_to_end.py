@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from tests.conftest import REPO_ROOT
+from upp.sim.config import EnvConfig
 
 
 def _run(tool: str, *overrides: str, cwd: Path) -> str:
@@ -66,4 +67,5 @@ def test_collect_train_eval_export_eval(tmp_path: Path):
     scripted = json.loads((tmp_path / "e2" / "eval_smoke.json").read_text())
     assert [e["seed"] for e in eager["episodes"]] == [e["seed"] for e in scripted["episodes"]]
     assert [e["prompt"] for e in eager["episodes"]] == [e["prompt"] for e in scripted["episodes"]]
-    assert all(1 <= e["length"] <= 10 for e in eager["episodes"] + scripted["episodes"])
+    limit = EnvConfig(time_limit_s=1.0).max_ticks_for  # 1 s at 10 Hz (grouping: x2)
+    assert all(1 <= e["length"] <= limit(e["task"]) for e in eager["episodes"] + scripted["episodes"])

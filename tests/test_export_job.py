@@ -12,6 +12,7 @@ from upp import keys
 from upp.checkpoint import load_policy
 from upp.eval.run import evaluate
 from upp.export import example_batch, export_from_config, exported_chunk_fn, load_exported
+from upp.sim.config import EnvConfig
 from upp.train import train
 
 
@@ -61,7 +62,9 @@ def test_upp_eval_runs_an_exported_file(tiny_checkpoint: Path, tmp_path: Path):
     )
     result = evaluate(cfg)
     assert set(result["summary"]) == {"displacement", "grouping", "singulation"}
-    assert all(r["length"] <= 5 for r in result["episodes"])
+    assert all(
+        r["length"] <= EnvConfig(time_limit_s=0.5).max_ticks_for(r["task"]) for r in result["episodes"]
+    )
     assert (tmp_path / "eval" / "eval_smoke.json").is_file() and (
         tmp_path / "eval" / "eval_smoke.md"
     ).is_file()
@@ -118,5 +121,6 @@ def test_deploy_script_runs_the_exported_file_in_push_env(tiny_checkpoint: Path,
     result = _load_script("deploy_exported").main(
         [str(out), "--time-limit", "0.5", "--setting", "table1/grouping"]
     )
-    assert result["ticks"] == 5 and result["latency_ms"]["max"] > 0
+    assert result["ticks"] == EnvConfig(time_limit_s=0.5).max_ticks_for("grouping")
+    assert result["latency_ms"]["max"] > 0
     assert set(result["errors"]) == {"pair_distance_m", "angle_diff_rad"}

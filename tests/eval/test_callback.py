@@ -6,6 +6,7 @@ import math
 from pathlib import Path
 
 from tests.hydra_utils import compose_config
+from upp.sim.config import EnvConfig
 from upp.train import train
 
 
@@ -28,7 +29,8 @@ def test_rollout_callback_logs_success_and_video(tmp_path: Path):
     metrics = train(cfg)
     for row in ("displacement", "grouping", "singulation"):
         assert 0.0 <= metrics[f"rollout/{row}/success_rate"] <= 1.0
-        assert 1 <= metrics[f"rollout/{row}/mean_length"] <= 10  # time limit: 1 s at 10 Hz
+        limit = EnvConfig(time_limit_s=1.0).max_ticks_for(row)  # 1 s at 10 Hz (grouping: x2)
+        assert 1 <= metrics[f"rollout/{row}/mean_length"] <= limit
     assert math.isfinite(metrics["rollout/displacement/distance_m"])
     videos = sorted((tmp_path / "rollouts").rglob("*.mp4"))
     assert len(videos) == 3 and all(v.stat().st_size > 0 for v in videos)

@@ -35,7 +35,10 @@ def test_more_episodes_than_slots_and_idle_slots(tmp_path):
     envs.close()
     assert [r["setting"] for r in records] == [e.setting for e in episodes]
     assert [r["task"] for r in records] == ["displacement", "grouping", "singulation"]
-    assert all(r["length"] == 5 and not r["success"] and r["failure"] == "timeout" for r in records)
+    assert all(
+        r["length"] == config.max_ticks_for(r["task"]) and not r["success"] and r["failure"] == "timeout"
+        for r in records
+    )
     assert records[1]["prompt_kind"] == "vlm"
     assert records[0]["video"] and records[0]["video"].endswith("table1_displacement_seed0.mp4")
     assert records[2]["video"] is None

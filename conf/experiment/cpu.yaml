@@ -2,7 +2,7 @@
 # run with: upp-train experiment=cpu data.root=outputs/datasets/small
 # The CPU preset: object tokens (object poses projected into the prompt's image frame,
 # upp.models.object_encoder) + prompt, chunk-relative actions, a 4 x 128 DiT, at 96 x 128 images for
-# the rollout videos. See README "The cpu preset" for the measurements behind it.
+# the rollout videos. See README "Measured here" for the measurements behind it.
 defaults:
   - override /data: lerobot
   - override /model/encoder: objects

@@ -5,8 +5,8 @@ Why: the prompt gives pixels on the table-camera image, the environment state gi
 on the table. The image policy compares the two for free, because its keypoints are image
 coordinates too. A low-dimensional policy fed raw world poses must instead learn the camera
 projection from the prompts of a few hundred demonstrations before it can even tell which object
-was clicked, and in practice it does not: it reaches *a* block and hovers (README, "Choosing the
-cpu preset"). This encoder projects every object's top-face centre through the table camera's
+was clicked, and in practice it does not: it reaches *a* block and hovers (README, "Measured
+here"). This encoder projects every object's top-face centre through the table camera's
 calibration into normalized image coordinates (the goal vector's frame, ``upp.prompt``), so
 "which object is under u1" becomes a comparison of two numbers in one token.
 

@@ -10,14 +10,28 @@ from torch import Tensor, nn
 from upp import keys
 
 
-class LowDimEncoder(nn.Module):
+class EnvStateEncoder(nn.Module):
+    """Base of the encoders that read object poses (``ENV_STATE``) instead of images."""
+
+    image_encoder = None  # no images: no shared backbone for goal images
+    normalizes_env_state = True  # the policy min-max normalizes ENV_STATE before forward
+    _out_dim: int
+
+    @property
+    def input_keys(self) -> tuple[str, ...]:
+        return (keys.ENV_STATE,)
+
+    @property
+    def out_dim(self) -> int:
+        return self._out_dim
+
+
+class LowDimEncoder(EnvStateEncoder):
     """``ENV_STATE`` (already normalized by the policy) ``(B, T_obs, MAX_OBJECTS * 4)`` -> MLP ->
     ``(B, T_obs, out_dim)``.
 
     The padded-slot ``present`` flags are part of the input, so the MLP can ignore empty slots.
     """
-
-    image_encoder = None  # no images: no shared backbone for goal images
 
     def __init__(self, hidden_dim: int = 256, out_dim: int = 128, in_dim: int = keys.ENV_STATE_DIM) -> None:
         super().__init__()
@@ -29,14 +43,6 @@ class LowDimEncoder(nn.Module):
         self.mlp = nn.Sequential(
             nn.Linear(in_dim, hidden_dim), nn.GELU(), nn.Linear(hidden_dim, out_dim), nn.LayerNorm(out_dim)
         )
-
-    @property
-    def input_keys(self) -> tuple[str, ...]:
-        return (keys.ENV_STATE,)
-
-    @property
-    def out_dim(self) -> int:
-        return self._out_dim
 
     def forward(self, batch: Mapping[str, Tensor]) -> Tensor:
         return self.mlp(batch[keys.ENV_STATE])  # (B, T, out_dim)

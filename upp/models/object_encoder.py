@@ -31,12 +31,13 @@ import torch
 from torch import Tensor, nn
 
 from upp import keys
+from upp.models.lowdim_encoder import EnvStateEncoder
 from upp.sim.camera import look_at_rotation
 
 OBJECT_TOKEN_FEATURES = 7
 
 
-class ObjectTokenEncoder(nn.Module):
+class ObjectTokenEncoder(EnvStateEncoder):
     """``ENV_STATE`` in robot units ``(B, T, MAX_OBJECTS * 4)`` -> tokens ``(B, T, MAX_OBJECTS, out_dim)``.
 
     Args:
@@ -49,7 +50,6 @@ class ObjectTokenEncoder(nn.Module):
         hidden_dim, out_dim: the per-object MLP.
     """
 
-    image_encoder = None  # no images: no shared backbone for goal images
     normalizes_env_state = False  # reads object poses in robot units (the policy leaves them raw)
 
     def __init__(
@@ -112,14 +112,6 @@ class ObjectTokenEncoder(nn.Module):
             nn.Linear(hidden_dim, out_dim),
             nn.LayerNorm(out_dim),
         )
-
-    @property
-    def input_keys(self) -> tuple[str, ...]:
-        return (keys.ENV_STATE,)
-
-    @property
-    def out_dim(self) -> int:
-        return self._out_dim
 
     @property
     def tokens_per_step(self) -> int:

@@ -13,6 +13,7 @@ Training / inference batch (torch, B = batch, T_obs past steps ending at the cur
     IMAGE_WRIST  (B, T_obs, 3, H, W) uint8
     STATE        (B, T_obs, 7) float32
     ENV_STATE    (B, T_obs, MAX_OBJECTS * 4) float32  per object [x_m, y_m, theta_rad, present]
+                                        (one step: env_state_vector(object_poses))
     GOAL         (B, 8) float32         prompt goal vector (upp.prompt), the null goal allowed
     GOAL_IMAGE   (B, 3, H, W) uint8     goal-image conditioning (an episode's last table frame)
     ACTION       (B, T_pred, 7) float32 actions a_t .. a_{t+T_pred-1}; a_t is the pose commanded
@@ -24,6 +25,8 @@ Images stay uint8 until the policy converts them (``/ 255``) on its device.
 """
 
 from __future__ import annotations
+
+import numpy as np
 
 IMAGE_TABLE = "observation.images.table"
 IMAGE_WRIST = "observation.images.wrist"
@@ -47,3 +50,17 @@ MAX_OBJECTS = 6
 OBJECT_FEATURES = 4  # x_m, y_m, theta_rad, present
 ENV_STATE_DIM = MAX_OBJECTS * OBJECT_FEATURES
 FPS = 10
+
+
+def env_state_vector(poses: np.ndarray) -> np.ndarray:
+    """``observation.environment_state`` (MAX_OBJECTS * 4,) float32: per object [x_m, y_m,
+    theta_rad, present], zero-padded to ``MAX_OBJECTS``."""
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.ndim != 2 or poses.shape[1] != 3:
+        raise ValueError(f"poses must have shape (N, 3), got {poses.shape}")
+    if len(poses) > MAX_OBJECTS:
+        raise ValueError(f"a scene has at most {MAX_OBJECTS} objects for the dataset, got {len(poses)}")
+    out = np.zeros((MAX_OBJECTS, OBJECT_FEATURES), dtype=np.float32)
+    out[: len(poses), :3] = poses
+    out[: len(poses), 3] = 1.0
+    return out.reshape(-1)

@@ -12,10 +12,11 @@ import math
 import numpy as np
 import pytest
 
+from upp.keys import env_state_vector
 from upp.sim.config import EnvConfig
 from upp.sim.env import PushEnv
 from upp.sim.experts import ExpertConfig, make_expert
-from upp.sim.experts.rollout import env_state_vector, expert_rng, planar_state, run_expert_episode
+from upp.sim.experts.rollout import expert_rng, planar_state, run_expert_episode
 
 SEEDS = range(100, 110)
 # Required successes out of 10 (the 90% bar; grouping 10/10 measured here). Grouping is

@@ -121,9 +121,7 @@ class EvalEnv(gym.Wrapper):
 
     def _augment(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> dict[str, np.ndarray]:
         """The env's observation plus the goal and the true object poses (for low-dim policies)."""
-        from upp.sim.experts.rollout import env_state_vector
-
-        return {**obs, **self._goal, keys.ENV_STATE: env_state_vector(info["object_poses"])}
+        return {**obs, **self._goal, keys.ENV_STATE: keys.env_state_vector(info["object_poses"])}
 
     def _add_frame(self, obs: dict[str, np.ndarray]) -> None:
         from upp.viz import compose_frame

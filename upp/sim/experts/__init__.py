@@ -17,7 +17,6 @@ Public API::
         observation before each action, as LeRobot records; frames keyed by upp.keys
     planar_state(env, ee_pose (7,), object_poses (N, 3)) -> PlanarState
     expert_rng(scene_seed, task) -> np.random.Generator  # the expert's own seeded stream
-    env_state_vector(object_poses (N, 3)) -> (MAX_OBJECTS * 4,) float32
 """
 
 from __future__ import annotations

@@ -10,25 +10,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from upp import keys
+from upp.keys import env_state_vector
 from upp.prompt import Prompt
 from upp.sim.experts import ExpertConfig, make_expert
 from upp.sim.experts.base import ExpertStats
 from upp.sim.experts.state import PlanarState, ee_yaw_from_quat
 from upp.sim.spec import SceneSpec
-
-
-def env_state_vector(poses: np.ndarray) -> np.ndarray:
-    """``observation.environment_state`` (MAX_OBJECTS * 4,) float32: per object [x_m, y_m,
-    theta_rad, present], zero-padded to ``keys.MAX_OBJECTS``."""
-    poses = np.asarray(poses, dtype=np.float64)
-    if poses.ndim != 2 or poses.shape[1] != 3:
-        raise ValueError(f"poses must have shape (N, 3), got {poses.shape}")
-    if len(poses) > keys.MAX_OBJECTS:
-        raise ValueError(f"a scene has at most {keys.MAX_OBJECTS} objects for the dataset, got {len(poses)}")
-    out = np.zeros((keys.MAX_OBJECTS, keys.OBJECT_FEATURES), dtype=np.float32)
-    out[: len(poses), :3] = poses
-    out[: len(poses), 3] = 1.0
-    return out.reshape(-1)
 
 
 def planar_state(env, ee_pose: np.ndarray, object_poses: np.ndarray) -> PlanarState:

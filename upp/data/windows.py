@@ -11,10 +11,8 @@ A sample is a frame ``t`` of an episode of length ``L`` (every frame is a sample
   last table frame; ``TASK_INDEX`` indexes ``upp.prompt.TASKS``.
 
 Batches are gathered with one fancy-indexed read per key (:meth:`WindowDataset.__getitems__`), so a
-DataLoader should use :func:`collate_batch` as its ``collate_fn``. The images of a batch are the
-only large copy: they are written once, into reused buffers (:class:`BufferPool` in the main
-process, :class:`SharedBufferRing` in a DataLoader worker, whose shared memory the main process
-maps without copying), and a buffer is reused only once nothing references its last batch.
+DataLoader should use :func:`collate_batch` as its ``collate_fn``. How the images of a batch are
+written once and travel without further copies is ``upp.data.transport``'s business.
 """
 
 from __future__ import annotations

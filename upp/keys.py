@@ -42,6 +42,10 @@ TASK_INDEX = "task_index"
 # Statistics entry (not a batch key): actions in the chunk-relative frame of the policy's
 # ``action_frame="relative"``, i.e. a_{t+k} with its position minus the current EE position q_t.
 ACTION_RELATIVE = "action.relative"
+# Internal batch key (never stored in a dataset): the policy's un-normalized copy of the STATE
+# window, handed to encoders that compare object poses with the EE in robot units
+# (``upp.models.object_encoder.ObjectTokenEncoder(ee_relative_scale_m=...)``).
+STATE_RAW = "observation.state.raw"
 POSITION_DIMS = 3  # x, y, z lead STATE and ACTION
 
 STATE_DIM = 7

@@ -253,6 +253,8 @@ class Policy(nn.Module):
             out[keys.ACTION] = relative_to_state(out[keys.ACTION].float(), out[keys.STATE][:, -1].float())
         if self.crop is not None:
             out = self.crop(out)
+        if getattr(self.encoder, "reads_raw_state", False):
+            out[keys.STATE_RAW] = out[keys.STATE].float()  # (B, T_obs, 7) before normalization
         for key in self._norm_keys():
             if key in out:
                 out[key] = self._normalizer(key).normalize(out[key].float())

@@ -71,3 +71,39 @@ def test_bad_calibration_and_inputs_are_clear_errors():
         ObjectTokenEncoder(CameraConfig(), workspace_x_m=(0.4, 0.1))
     with pytest.raises(ValueError, match="features"):
         ObjectTokenEncoder(CameraConfig()).object_features(torch.zeros(1, 2, 20))
+
+
+def test_ee_relative_offsets_follow_the_raw_ee_and_nothing_else_does():
+    enc = ObjectTokenEncoder(CameraConfig(), ee_relative_scale_m=0.1)
+    assert enc.reads_raw_state and enc.num_features == OBJECT_TOKEN_FEATURES + 2
+    poses = env_state([(0.3, 0.1, 0.4), (0.2, -0.1, -1.2)])
+    ee = torch.zeros(1, 2, keys.STATE_DIM)
+    ee[:, 0, :2] = torch.tensor([0.25, 0.0])
+    ee[:, 1, :2] = torch.tensor([0.28, 0.05])
+    f = enc.object_features(poses, ee)
+    # Offsets are (object - EE at the same step) / 0.1 m; empty slots stay all-zero.
+    torch.testing.assert_close(f[0, 0, 0, -2:], torch.tensor([0.5, 1.0]), atol=1e-5, rtol=0)
+    torch.testing.assert_close(f[0, 1, 1, -2:], torch.tensor([-0.8, -1.5]), atol=1e-5, rtol=0)
+    assert torch.all(f[..., 2:, :] == 0)
+    # Moving the EE changes the offsets only; the other features are the plain encoder's.
+    plain = ObjectTokenEncoder(CameraConfig()).object_features(poses)
+    torch.testing.assert_close(f[..., :OBJECT_TOKEN_FEATURES], plain)
+    with pytest.raises(ValueError, match="raw EE state"):
+        enc.object_features(poses)
+    with pytest.raises(ValueError, match="ee_relative_scale_m"):
+        ObjectTokenEncoder(CameraConfig(), ee_relative_scale_m=0.0)
+
+
+def test_the_policy_hands_the_raw_ee_state_to_the_object_encoder():
+    from tests.models.tiny import tiny_policy
+
+    policy = tiny_policy(encoder="objects")
+    assert policy.encoder.reads_raw_state
+    batch = {
+        keys.STATE: torch.tensor([[[0.25, 0.0, 0.008, 1, 0, 0, 0], [0.28, 0.05, 0.008, 1, 0, 0, 0]]]),
+        keys.ENV_STATE: env_state([(0.3, 0.1, 0.4)]),
+        keys.GOAL: torch.zeros(1, 8),
+    }
+    data = policy._prepare(batch)
+    torch.testing.assert_close(data[keys.STATE_RAW], batch[keys.STATE])
+    assert not torch.equal(data[keys.STATE], batch[keys.STATE])  # the policy's q is normalized

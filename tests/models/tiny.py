@@ -49,7 +49,9 @@ def tiny_policy(
     encoders = {
         "cnn": lambda: CameraEncoder(SmallCNN((8, 16), groups=4), num_keypoints=4),
         "lowdim": lambda: LowDimEncoder(32, 16),
-        "objects": lambda: ObjectTokenEncoder(CameraConfig(), hidden_dim=32, out_dim=16),
+        "objects": lambda: ObjectTokenEncoder(
+            CameraConfig(), hidden_dim=32, out_dim=16, ee_relative_scale_m=0.1
+        ),
     }
     enc = encoders[encoder]()
     obj = FlowMatching() if objective == "flow_matching" else Diffusion(sampler="ddim")

@@ -19,6 +19,15 @@ all-zero features with ``present = 0``.
 Per-object features (7): present, x and y scaled to [-1, 1] over the workspace, cos 2 theta and
 sin 2 theta (a cuboid is symmetric modulo pi, so 2 theta is its continuous orientation), and the
 projected (u / W, v / H).
+
+With ``ee_relative_scale_m`` set (the ``objects`` config: 0.1 m), two more: the object's offset
+from the EE at the same step, ``(xy - ee_xy_t) / scale``. Pushing is local: where to put the
+pusher next depends on where the block is *relative to the pusher*. Measured on the paper-size
+dataset (MSE regression on the expert's next 8 positions, same budget): an MLP given EE-relative
+object positions fits to 10-13 mm, one given the same poses in the world frame to 17-22 mm, with
+29-33 mm for standing still; the DiT policy reading world-frame tokens stayed at the latter level.
+The offsets use the raw EE position (``keys.STATE_RAW``, passed by the policy), not the
+min-max-normalized q.
 """
 
 from __future__ import annotations
@@ -34,7 +43,7 @@ from upp import keys
 from upp.models.lowdim_encoder import EnvStateEncoder
 from upp.sim.camera import look_at_rotation
 
-OBJECT_TOKEN_FEATURES = 7
+OBJECT_TOKEN_FEATURES = 7  # without the EE-relative offsets (2 more with ee_relative_scale_m)
 
 
 class ObjectTokenEncoder(EnvStateEncoder):
@@ -48,6 +57,8 @@ class ObjectTokenEncoder(EnvStateEncoder):
         workspace_x_m, workspace_y_m: (lo, hi) table region mapped to [-1, 1].
         point_height_m: height of the projected point (a block's top face, where people click).
         hidden_dim, out_dim: the per-object MLP.
+        ee_relative_scale_m: add each object's offset from the EE position, divided by this length
+            (None: no offsets, the features of checkpoints trained before they existed).
     """
 
     normalizes_env_state = False  # reads object poses in robot units (the policy leaves them raw)
@@ -60,10 +71,14 @@ class ObjectTokenEncoder(EnvStateEncoder):
         point_height_m: float = 0.03,
         hidden_dim: int = 128,
         out_dim: int = 128,
+        ee_relative_scale_m: float | None = None,
     ) -> None:
         super().__init__()
         if min(hidden_dim, out_dim) <= 0:
             raise ValueError(f"hidden_dim and out_dim must be positive, got {(hidden_dim, out_dim)}")
+        if ee_relative_scale_m is not None and not ee_relative_scale_m > 0:
+            raise ValueError(f"ee_relative_scale_m must be > 0 or None, got {ee_relative_scale_m!r}")
+        self.ee_relative_scale_m = None if ee_relative_scale_m is None else float(ee_relative_scale_m)
         bounds = np.array([workspace_x_m, workspace_y_m], dtype=np.float64)  # (2, 2)
         if bounds.shape != (2, 2) or not np.all(bounds[:, 1] > bounds[:, 0]):
             raise ValueError(
@@ -104,14 +119,19 @@ class ObjectTokenEncoder(EnvStateEncoder):
         self.register_buffer("ws_half", torch.tensor((bounds[:, 1] - bounds[:, 0]) / 2, dtype=torch.float32))
         self.point_height_m = float(point_height_m)
         self._out_dim = out_dim
+        self.num_features = OBJECT_TOKEN_FEATURES + (2 if self.reads_raw_state else 0)
         self.mlp = nn.Sequential(
-            nn.Linear(OBJECT_TOKEN_FEATURES, hidden_dim),
+            nn.Linear(self.num_features, hidden_dim),
             nn.GELU(),
             nn.Linear(hidden_dim, hidden_dim),
             nn.GELU(),
             nn.Linear(hidden_dim, out_dim),
             nn.LayerNorm(out_dim),
         )
+
+    @property
+    def reads_raw_state(self) -> bool:  # type: ignore[override]
+        return self.ee_relative_scale_m is not None
 
     @property
     def tokens_per_step(self) -> int:
@@ -124,24 +144,26 @@ class ObjectTokenEncoder(EnvStateEncoder):
         depth = cam[..., 2:].clamp_min(1e-3)  # table points are always in front of the camera
         return self.focal * cam[..., :2] / depth + self.centre
 
-    def object_features(self, env_state: Tensor) -> Tensor:
-        """(B, T, MAX_OBJECTS * 4) poses in robot units -> (B, T, MAX_OBJECTS, 7) features."""
+    def object_features(self, env_state: Tensor, ee_state: Tensor | None = None) -> Tensor:
+        """(B, T, MAX_OBJECTS * 4) poses in robot units [+ EE state (B, T, 7) in robot units]
+        -> (B, T, MAX_OBJECTS, num_features) features."""
         b, t, d = env_state.shape
         if d != keys.ENV_STATE_DIM:
             raise ValueError(f"{keys.ENV_STATE!r} must have {keys.ENV_STATE_DIM} features, got {d}")
         obj = env_state.reshape(b, t, keys.MAX_OBJECTS, keys.OBJECT_FEATURES)
         xy, theta, present = obj[..., :2], obj[..., 2:3], obj[..., 3:4]
-        feats = torch.cat(
-            [
-                present,
-                (xy - self.ws_mid) / self.ws_half,
-                torch.cos(2 * theta),
-                torch.sin(2 * theta),
-                self.project(xy),
-            ],
-            dim=-1,
-        )
-        return feats * present  # empty slots: all zeros
+        parts = [present, (xy - self.ws_mid) / self.ws_half, torch.cos(2 * theta), torch.sin(2 * theta)]
+        parts.append(self.project(xy))
+        if self.ee_relative_scale_m is not None:
+            if ee_state is None or tuple(ee_state.shape) != (b, t, keys.STATE_DIM):
+                got = None if ee_state is None else tuple(ee_state.shape)
+                raise ValueError(
+                    f"EE-relative object features need the raw EE state ({b}, {t}, {keys.STATE_DIM}) "
+                    f"({keys.STATE_RAW!r}, passed by the policy), got {got}"
+                )
+            parts.append((xy - ee_state[:, :, None, :2]) / self.ee_relative_scale_m)
+        return torch.cat(parts, dim=-1) * present  # empty slots: all zeros
 
     def forward(self, batch: Mapping[str, Tensor]) -> Tensor:
-        return self.mlp(self.object_features(batch[keys.ENV_STATE].float()))  # (B, T, N, out_dim)
+        ee = batch.get(keys.STATE_RAW) if self.reads_raw_state else None
+        return self.mlp(self.object_features(batch[keys.ENV_STATE].float(), ee))  # (B, T, N, out_dim)

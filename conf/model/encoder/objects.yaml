@@ -6,4 +6,6 @@ workspace_x_m: ${env.workspace_x_m}
 workspace_y_m: ${env.workspace_y_m}
 point_height_m: 0.03
 hidden_dim: 128
+# Each object's offset from the EE, / 0.1 m (pushing is local; README "Measured here").
+ee_relative_scale_m: 0.1
 out_dim: 128

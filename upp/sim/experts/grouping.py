@@ -63,23 +63,6 @@ ROUTE_INSET_M = 0.03
 """The block's route keeps this much further inside the workspace than displacement's."""
 SLOT_SHIFT_M = 0.008
 """Half range of the random shift of the slot along the target's long axis."""
-SLOT_SHIFT_MAX_M = 0.02
-SLOT_SHIFT_STEP_M = 0.01
-"""Where a neighbour reaches into a way in, the slot moves along the target in steps of
-``SLOT_SHIFT_STEP_M`` up to ``SLOT_SHIFT_MAX_M`` from the middle (the predicate's 5 cm between
-centres leaves about 3.7 cm along the target for blocks side by side)."""
-LANE_MARGIN_M = 0.005
-"""Clearance beyond the block's sweep from the staging point into the slot that a way in must
-leave to the other blocks to count as uncrowded: more than the ``SWEEP_GAP_M`` its lane check
-asks on the way in (with the two checks inconsistent, the block reached the staging point of an
-approach that its lane check then refused, and stayed there)."""
-LANE_STEP_M = 0.01
-"""Step (m) of the block's sweep along its way into the slot."""
-STAGED_M = 0.015
-"""A block this close to the staging point while its way in is still refused gives that approach
-up (it is blocked) and takes another."""
-RECONSIDER_TICKS = 10
-"""While transporting, a way in that has become crowded is re-chosen at most this often."""
 LINE_OUT_M = (0.01, 0.30)
 LINE_ALONG_M = 0.03
 LINE_FUNNEL = 0.8
@@ -112,6 +95,10 @@ SWEEP_GAP_M = 0.003
 another block in the next ``SWEEP_M``."""
 SWITCH_M = 0.03
 """Aim at the next route point once the block's centre is this close to the current one."""
+STAGED_M = 0.015
+"""A block this close to the staging point while its way in is still refused (a neighbour in the
+lane that the approach's crowding check let pass) gives that way in up and takes another: it used
+to stay there, its pusher flipping between faces, until the episode ran out."""
 PRESS_SPEED_M_S = 0.04
 PRESS_MIN_M = 0.005
 """A block at (or inside) its aimed distance from the slot is still pressed towards it this much."""
@@ -130,25 +117,10 @@ class Approach:
     """How the block comes into the slot beside the target's ``side`` (+-1 along the target's short
     axis): straight in along the side's normal (``end`` = 0, pushed broadside), or sliding along
     the target from beyond its end ``end`` (+-1 along its long axis, pushed end-on), for when the
-    area out from the side is crowded or off the workspace. ``shift_m``: the slot's offset along
-    the target's long axis from its middle; ``staging_out_m``: the staging point's distance out
-    from the slot (None: the nominal ``STAGING_M`` or ``STAGING_END_M``)."""
+    area out from the side is crowded or off the workspace."""
 
     side: float
     end: float = 0.0
-    shift_m: float = 0.0
-    staging_out_m: float | None = None
-
-    def __post_init__(self) -> None:
-        if self.side not in (1.0, -1.0) or self.end not in (0.0, 1.0, -1.0):
-            raise ValueError(f"Approach needs side +-1 and end 0 or +-1, got {self.side!r}, {self.end!r}")
-        if self.staging_out_m is not None and not self.staging_out_m > 0.0:
-            raise ValueError(f"Approach.staging_out_m must be > 0 m, got {self.staging_out_m!r}")
-
-    @property
-    def way(self) -> tuple[float, float]:
-        """(side, end): the way in, whatever the slot's shift and staging distance."""
-        return self.side, self.end
 
     def direction(self, target: Box) -> np.ndarray:
         """Unit vector (2,) from the slot out along the way in."""
@@ -156,8 +128,6 @@ class Approach:
 
     @property
     def staging_m(self) -> float:
-        if self.staging_out_m is not None:
-            return self.staging_out_m
         return STAGING_END_M if self.end else STAGING_M
 
     def half_extent_along(self, source: Box) -> float:
@@ -179,43 +149,30 @@ class GroupingExpert(PushingExpert):
         tgt, src = state.box(self.task.target_index), state.box(self.source)
         near_side = 1.0 if float((src.center - tgt.center) @ tgt.axes[1]) >= 0 else -1.0
         self.shift_m = float(self.rng.uniform(-SLOT_SHIFT_M, SLOT_SHIFT_M))
-        self.blocked: set[tuple[float, float]] = set()
-        self._reconsidered_tick = -RECONSIDER_TICKS
-        self._tick = 0
         # The approach whose staging point the block reaches by the shortest clear route; a near
         # tie between the two sides is broken at random (the near side more often) so that
         # demonstrations vary.
-        sides = {side: self._fitted(state, side, 0.0) for side in (near_side, -near_side)}
-        side_cost = {side: self._cost(state, a) for side, a in sides.items()}
-        ends = [self._fitted(state, side, end) for side in (1.0, -1.0) for end in (1.0, -1.0)]
-        end_cost = {a: self._cost(state, a) + END_COST_M for a in ends}
-        best_end = min(end_cost, key=end_cost.__getitem__)
-        if end_cost[best_end] < min(side_cost.values()):
+        sides = {side: self._cost(state, Approach(side)) for side in (near_side, -near_side)}
+        ends = {
+            Approach(side, end): self._cost(state, Approach(side, end)) + END_COST_M
+            for side in (1.0, -1.0)
+            for end in (1.0, -1.0)
+        }
+        best_end = min(ends, key=ends.__getitem__)
+        if ends[best_end] < min(sides.values()):
             self.approach = best_end
-        elif abs(side_cost[near_side] - side_cost[-near_side]) < SIDE_TIE_M:
-            self.approach = sides[near_side if self.rng.random() < 0.7 else -near_side]
+        elif abs(sides[near_side] - sides[-near_side]) < SIDE_TIE_M:
+            self.approach = Approach(near_side if self.rng.random() < 0.7 else -near_side)
         else:
-            self.approach = sides[min(side_cost, key=side_cost.__getitem__)]
+            self.approach = Approach(min(sides, key=sides.__getitem__))
         self.route: list[np.ndarray] | None = None
+        self.blocked: set[Approach] = set()
         self.mode = ""
         self.turn_sign = 1.0
         self.transport_axis: int | None = None
 
-    def _fitted(self, state: PlanarState, side: float, end: float) -> Approach:
-        """The way in ``(side, end)`` with the slot's shift nearest the drawn one that leaves it
-        uncrowded (a neighbour reaching into one end of the way in); the drawn one when none does."""
-        shifts = sorted(
-            {
-                float(np.clip(self.shift_m + k * SLOT_SHIFT_STEP_M, -SLOT_SHIFT_MAX_M, SLOT_SHIFT_MAX_M))
-                for k in range(-2, 3)
-            },
-            key=lambda s: abs(s - self.shift_m),
-        )
-        for shift in shifts:
-            approach = Approach(side, end, shift)
-            if not self._crowded(state, approach):
-                return approach
-        return Approach(side, end, self.shift_m)
+    def _options(self) -> list[Approach]:
+        return [Approach(side, end) for side in (1.0, -1.0) for end in (0.0, 1.0, -1.0)]
 
     def _cost(self, state: PlanarState, approach: Approach) -> float:
         """Route length (m) of the block to the staging point of ``approach``; crowded ones cost more."""
@@ -233,14 +190,14 @@ class GroupingExpert(PushingExpert):
 
     def _reconsider(self, state: PlanarState, force: bool = False) -> None:
         """When the chosen approach has become crowded (the target or a neighbour moved), take
-        the cheapest one that is not; with ``force`` (the chosen one proved blocked), the
-        cheapest other one, crowded or not."""
+        the cheapest one that is not; with ``force`` (the chosen one proved blocked at its
+        staging point), the cheapest one not yet blocked, crowded or not."""
         if not force and not self._crowded(state, self.approach):
             return
-        ways = [(side, end) for side in (1.0, -1.0) for end in (0.0, 1.0, -1.0)]
-        if all(w in self.blocked for w in ways):
-            self.blocked = {self.approach.way}  # every way in failed once: try them again
-        options = [self._fitted(state, *w) for w in ways if w not in self.blocked]
+        options = [a for a in self._options() if a not in self.blocked]
+        if not options:  # every way in was blocked once: try them all again
+            self.blocked = {self.approach}
+            options = [a for a in self._options() if a != self.approach]
         cost = {a: self._cost(state, a) + (END_COST_M if a.end else 0.0) for a in options}
         best = min(cost, key=cost.__getitem__)
         if best != self.approach and (force or not self._crowded(state, best)):
@@ -252,7 +209,7 @@ class GroupingExpert(PushingExpert):
         """The goal centre (2,) and the unit direction (2,) of the way in of ``approach``."""
         assert self.task is not None and self.task.target_index is not None
         tgt, src = state.box(self.task.target_index), state.box(self.source)
-        goal, _ = slot_pose(tgt, src, approach.side, approach.shift_m)
+        goal, _ = slot_pose(tgt, src, approach.side, self.shift_m)
         return goal, approach.direction(tgt)
 
     def _staging(self, state: PlanarState, approach: Approach) -> np.ndarray:
@@ -275,21 +232,18 @@ class GroupingExpert(PushingExpert):
         behind = staging + out * (approach.half_extent_along(src) + self.footprint.radius_m + EE_ROOM_M)
         if not self.workspace.shrunk(EDGE_MARGIN_M).contains(staging) or not self.workspace.contains(behind):
             return True
-        # The strip the block sweeps from the staging point into the slot (aligned with the
-        # target), ``LANE_MARGIN_M`` wider all round than the sweep that ``_lane_clear`` checks.
         lane = Box(
             *(goal + out * 0.5 * approach.staging_m),
             math.atan2(out[1], out[0]),
-            0.5 * approach.staging_m + approach.half_extent_along(src) + LANE_MARGIN_M,
-            approach.half_extent_across(src) + LANE_MARGIN_M,
+            0.5 * approach.staging_m + approach.half_extent_along(src),
+            approach.half_extent_across(src),
         )
         others = state.boxes(exclude=(self.source, self.task.target_index))
-        return any(box_gap(lane, b) <= 0.0 for b in others)
+        return any(float(lane.signed_distance(b.corners()).min()) < 0.0 for b in others)
 
     # ----------------------------------------------------------------- intent
     def intent(self, state: PlanarState) -> PushIntent:
         assert self.task is not None and self.task.target_index is not None
-        self._tick += 1
         tgt, src = state.box(self.task.target_index), state.box(self.source)
         goal, way_out = self._slot(state, self.approach)
         rel = src.center - goal
@@ -317,13 +271,10 @@ class GroupingExpert(PushingExpert):
             self.transport_axis = None
             self._reconsider(state)
         elif np.linalg.norm(src.center - staging) < STAGED_M:
-            # At the staging point and the way in still refused: it is blocked, take another.
+            # At the staging point and its way in still refused: give it up, take another.
             self.stats.count("staging_blocked")
-            self.blocked.add(self.approach.way)
+            self.blocked.add(self.approach)
             self._reconsider(state, force=True)
-        elif self._tick - self._reconsidered_tick >= RECONSIDER_TICKS:
-            self._reconsidered_tick = self._tick
-            self._reconsider(state)
         goal, way_out = self._slot(state, self.approach)
         staging = goal + way_out * self.approach.staging_m
         return self._along_axis(state, src, self._transport(state, staging), turn)
@@ -375,22 +326,20 @@ class GroupingExpert(PushingExpert):
         return PushIntent(direction, speed, out + abs(lateral) + 0.05 * abs(turn), turn)
 
     def _lane_clear(self, state: PlanarState, src: Box, goal: np.ndarray) -> bool:
-        """Whether the block can travel from where it is to the slot, turning to the target's yaw
-        on the way, without coming within ``SWEEP_GAP_M`` of another block. The sweep starts a
-        step ahead: a neighbour beside the block where it stands is not in its way (counting it
-        kept a block that had reached the staging point out of an approach that was clear)."""
-        assert self.task is not None and self.task.target_index is not None
+        """Whether the block can travel from where it is to the slot without sweeping another block."""
+        assert self.task is not None
         d = goal - src.center
         length = float(np.linalg.norm(d))
-        if length < LANE_STEP_M:
+        if length < 1e-3:
             return True
-        turn = angle_diff_mod_pi(state.box(self.task.target_index).theta, src.theta)
+        lane = Box(
+            *(0.5 * (src.center + goal)),
+            math.atan2(d[1], d[0]),
+            0.5 * length,
+            self.approach.half_extent_across(src) + 0.005,
+        )
         others = state.boxes(exclude=(self.source, self.task.target_index))
-        for frac in np.arange(LANE_STEP_M, length + 1e-9, LANE_STEP_M) / length:
-            at = src.moved(*(src.center + frac * d), src.theta + frac * turn)
-            if any(box_gap(at, o) <= SWEEP_GAP_M for o in others):
-                return False
-        return True
+        return all(float(lane.signed_distance(b.corners()).min()) > 0.0 for b in others)
 
     def alternative_intent(self, state: PlanarState) -> PushIntent | None:
         """Turning: if the preferred side cannot be reached, turn the block from the other one;

@@ -22,6 +22,7 @@ _ = single_thread
         ("goal_image", "flow_matching", None, {}),
         ("prompt", "diffusion", None, {}),
         ("prompt", "flow_matching", None, {"encoder": "objects", "action_frame": "relative"}),
+        ("prompt", "flow_matching", None, {"encoder": "objects_flat", "action_frame": "relative"}),
     ],
 )
 def test_exported_sampler_matches_eager(

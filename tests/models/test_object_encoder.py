@@ -107,3 +107,21 @@ def test_the_policy_hands_the_raw_ee_state_to_the_object_encoder():
     data = policy._prepare(batch)
     torch.testing.assert_close(data[keys.STATE_RAW], batch[keys.STATE])
     assert not torch.equal(data[keys.STATE], batch[keys.STATE])  # the policy's q is normalized
+
+
+def test_flat_layout_gives_one_token_per_step_from_every_slot():
+    torch.manual_seed(0)
+    enc = ObjectTokenEncoder(CameraConfig(), hidden_dim=16, out_dim=8, ee_relative_scale_m=0.1, layout="flat")
+    assert enc.tokens_per_step == 1
+    poses = [(0.3, 0.1, 0.4), (0.2, -0.1, -1.2)]
+    ee = torch.zeros(1, 2, keys.STATE_DIM)
+    batch = {keys.ENV_STATE: env_state(poses), keys.STATE_RAW: ee}
+    out = enc(batch)
+    assert out.shape == (1, 2, 8)
+    # Every slot reaches the token: moving the second object changes it.
+    moved = enc({keys.ENV_STATE: env_state([poses[0], (0.25, -0.1, -1.2)]), keys.STATE_RAW: ee})
+    assert not torch.allclose(out, moved)
+    obs = ObservationEncoder(feature_dim=8, state_dim=7, goal_dim=8, n_obs_steps=2, dim=16, num_heads=2)
+    assert obs(out, torch.randn(1, 2, 7), torch.randn(1, 8)).shape == (1, 2, 16)
+    with pytest.raises(ValueError, match="layout"):
+        ObjectTokenEncoder(CameraConfig(), layout="set")

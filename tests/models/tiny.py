@@ -52,6 +52,9 @@ def tiny_policy(
         "objects": lambda: ObjectTokenEncoder(
             CameraConfig(), hidden_dim=32, out_dim=16, ee_relative_scale_m=0.1
         ),
+        "objects_flat": lambda: ObjectTokenEncoder(
+            CameraConfig(), hidden_dim=32, out_dim=16, ee_relative_scale_m=0.1, layout="flat"
+        ),
     }
     enc = encoders[encoder]()
     obj = FlowMatching() if objective == "flow_matching" else Diffusion(sampler="ddim")

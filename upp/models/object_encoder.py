@@ -28,6 +28,13 @@ object positions fits to 10-13 mm, one given the same poses in the world frame t
 29-33 mm for standing still; the DiT policy reading world-frame tokens stayed at the latter level.
 The offsets use the raw EE position (``keys.STATE_RAW``, passed by the policy), not the
 min-max-normalized q.
+
+``layout``: ``"tokens"`` (one token per object, as above) or ``"flat"`` (the features of all slots
+concatenated per step -> MLP -> one token per step; the ``objects`` config). Measured: the DiT
+policy with EE-relative features, regressing the same targets for 1,000 steps, fits to 12-16 mm
+with flat tokens and 17-23 mm with one token per object: the per-object set makes the denoiser's
+cross-attention find the prompted object and relate it to the others on its own, which a 4-block
+CPU-size model learns slowly. The flat layout reads slots in their order (the env's object order).
 """
 
 from __future__ import annotations
@@ -44,10 +51,12 @@ from upp.models.lowdim_encoder import EnvStateEncoder
 from upp.sim.camera import look_at_rotation
 
 OBJECT_TOKEN_FEATURES = 7  # without the EE-relative offsets (2 more with ee_relative_scale_m)
+LAYOUTS = ("tokens", "flat")
 
 
 class ObjectTokenEncoder(EnvStateEncoder):
-    """``ENV_STATE`` in robot units ``(B, T, MAX_OBJECTS * 4)`` -> tokens ``(B, T, MAX_OBJECTS, out_dim)``.
+    """``ENV_STATE`` in robot units ``(B, T, MAX_OBJECTS * 4)`` -> tokens ``(B, T, MAX_OBJECTS, out_dim)``
+    (layout ``"tokens"``) or ``(B, T, out_dim)`` (layout ``"flat"``).
 
     Args:
         camera: the table camera's calibration, the same fields as ``upp.sim.config.CameraConfig``:
@@ -59,6 +68,7 @@ class ObjectTokenEncoder(EnvStateEncoder):
         hidden_dim, out_dim: the per-object MLP.
         ee_relative_scale_m: add each object's offset from the EE position, divided by this length
             (None: no offsets, the features of checkpoints trained before they existed).
+        layout: ``"tokens"`` (one per object) or ``"flat"`` (one per step; see the module doc).
     """
 
     normalizes_env_state = False  # reads object poses in robot units (the policy leaves them raw)
@@ -72,8 +82,12 @@ class ObjectTokenEncoder(EnvStateEncoder):
         hidden_dim: int = 128,
         out_dim: int = 128,
         ee_relative_scale_m: float | None = None,
+        layout: str = "tokens",
     ) -> None:
         super().__init__()
+        if layout not in LAYOUTS:
+            raise ValueError(f"layout must be one of {list(LAYOUTS)}, got {layout!r}")
+        self.layout = layout
         if min(hidden_dim, out_dim) <= 0:
             raise ValueError(f"hidden_dim and out_dim must be positive, got {(hidden_dim, out_dim)}")
         if ee_relative_scale_m is not None and not ee_relative_scale_m > 0:
@@ -120,8 +134,9 @@ class ObjectTokenEncoder(EnvStateEncoder):
         self.point_height_m = float(point_height_m)
         self._out_dim = out_dim
         self.num_features = OBJECT_TOKEN_FEATURES + (2 if self.reads_raw_state else 0)
+        in_dim = self.num_features * (keys.MAX_OBJECTS if layout == "flat" else 1)
         self.mlp = nn.Sequential(
-            nn.Linear(self.num_features, hidden_dim),
+            nn.Linear(in_dim, hidden_dim),
             nn.GELU(),
             nn.Linear(hidden_dim, hidden_dim),
             nn.GELU(),
@@ -135,7 +150,7 @@ class ObjectTokenEncoder(EnvStateEncoder):
 
     @property
     def tokens_per_step(self) -> int:
-        return keys.MAX_OBJECTS
+        return keys.MAX_OBJECTS if self.layout == "tokens" else 1
 
     def project(self, xy_m: Tensor) -> Tensor:
         """Normalized image coordinates (..., 2) of table points ``xy_m`` (..., 2) at ``point_height_m``."""
@@ -166,4 +181,7 @@ class ObjectTokenEncoder(EnvStateEncoder):
 
     def forward(self, batch: Mapping[str, Tensor]) -> Tensor:
         ee = batch.get(keys.STATE_RAW) if self.reads_raw_state else None
-        return self.mlp(self.object_features(batch[keys.ENV_STATE].float(), ee))  # (B, T, N, out_dim)
+        feats = self.object_features(batch[keys.ENV_STATE].float(), ee)  # (B, T, N, F)
+        if self.layout == "flat":
+            return self.mlp(feats.flatten(2))  # (B, T, out_dim)
+        return self.mlp(feats)  # (B, T, N, out_dim)

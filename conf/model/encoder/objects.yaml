@@ -5,7 +5,9 @@ camera: ${env.table_camera}
 workspace_x_m: ${env.workspace_x_m}
 workspace_y_m: ${env.workspace_y_m}
 point_height_m: 0.03
-hidden_dim: 128
+hidden_dim: 256
 # Each object's offset from the EE, / 0.1 m (pushing is local; README "Measured here").
 ee_relative_scale_m: 0.1
 out_dim: 128
+# One token per step from all slots (flat) or one per object (tokens); see upp.models.object_encoder.
+layout: flat

@@ -99,6 +99,10 @@ STAGED_M = 0.015
 """A block this close to the staging point while its way in is still refused (a neighbour in the
 lane that the approach's crowding check let pass) gives that way in up and takes another: it used
 to stay there, its pusher flipping between faces, until the episode ran out."""
+ADOPT_OUT_M = 0.07
+"""A block off its own approach's way in but on another's, at most this far out from that one's
+slot with its lane clear (it slid round the target, or was pushed against another of its sides),
+takes that approach: carried on to the chosen slot, it shoved the target along."""
 PRESS_SPEED_M_S = 0.04
 PRESS_MIN_M = 0.005
 """A block at (or inside) its aimed distance from the slot is still pressed towards it this much."""
@@ -246,8 +250,6 @@ class GroupingExpert(PushingExpert):
         assert self.task is not None and self.task.target_index is not None
         tgt, src = state.box(self.task.target_index), state.box(self.source)
         goal, way_out = self._slot(state, self.approach)
-        rel = src.center - goal
-        out, lateral = float(rel @ way_out), float(rel @ perp(way_out))
         staging = goal + way_out * self.approach.staging_m
         turn = angle_diff_mod_pi(tgt.theta, src.theta)
         if abs(turn) > TURN_RAD[0] or (self.mode == "turn" and abs(turn) > TURN_RAD[1]):
@@ -255,11 +257,11 @@ class GroupingExpert(PushingExpert):
                 self.mode = "turn"
                 self.turn_sign = self._turn_sign(state, src, staging)
             return PushIntent(self.turn_sign * src.axes[1], TURN_SPEED_M_S, 0.05 * abs(turn), turn, True)
-        along_max, funnel = (
-            (LINE_ALONG_END_M, LINE_FUNNEL_END) if self.approach.end else (LINE_ALONG_M, LINE_FUNNEL)
-        )
-        on_line = LINE_OUT_M[0] < out < LINE_OUT_M[1] and abs(lateral) < along_max + funnel * out
-        if on_line and self._lane_clear(state, src, goal):
+        ready, out, lateral = self._ready(state, src, self.approach)
+        if not ready and self._adopt(state, src):
+            goal, way_out = self._slot(state, self.approach)
+            ready, out, lateral = self._ready(state, src, self.approach)
+        if ready:
             self.route = None
             if out < PRESS_OUT_M and abs(lateral) < PRESS_ALONG_M:
                 self.mode = "press"
@@ -325,8 +327,39 @@ class GroupingExpert(PushingExpert):
         speed = float(np.clip(0.02 + 0.5 * out, 0.03, self.cfg.push_speed_m_s))
         return PushIntent(direction, speed, out + abs(lateral) + 0.05 * abs(turn), turn)
 
-    def _lane_clear(self, state: PlanarState, src: Box, goal: np.ndarray) -> bool:
-        """Whether the block can travel from where it is to the slot without sweeping another block."""
+    def _ready(self, state: PlanarState, src: Box, approach: Approach) -> tuple[bool, float, float]:
+        """Whether the block is on the way in of ``approach`` (out from its slot, within the
+        funnel around its line) with its lane clear, and its distances (m) out from the slot and
+        across the line."""
+        goal, way_out = self._slot(state, approach)
+        rel = src.center - goal
+        out, lateral = float(rel @ way_out), float(rel @ perp(way_out))
+        along_max, funnel = (
+            (LINE_ALONG_END_M, LINE_FUNNEL_END) if approach.end else (LINE_ALONG_M, LINE_FUNNEL)
+        )
+        on_line = LINE_OUT_M[0] < out < LINE_OUT_M[1] and abs(lateral) < along_max + funnel * out
+        return on_line and self._lane_clear(state, src, goal, approach), out, lateral
+
+    def _adopt(self, state: PlanarState, src: Box) -> bool:
+        """Take the approach (not yet blocked) on whose way in the block already lies, at most
+        ``ADOPT_OUT_M`` out from its slot (the nearest); whether one was taken."""
+        near: tuple[float, Approach] | None = None
+        for approach in self._options():
+            if approach == self.approach or approach in self.blocked:
+                continue
+            ready, out, _ = self._ready(state, src, approach)
+            if ready and out < ADOPT_OUT_M and (near is None or out < near[0]):
+                near = (out, approach)
+        if near is None:
+            return False
+        self.stats.count("approach_adopted")
+        self.approach = near[1]
+        self.route, self.transport_axis = None, None
+        return True
+
+    def _lane_clear(self, state: PlanarState, src: Box, goal: np.ndarray, approach: Approach) -> bool:
+        """Whether the block can travel from where it is to the slot of ``approach`` without
+        sweeping another block."""
         assert self.task is not None
         d = goal - src.center
         length = float(np.linalg.norm(d))
@@ -336,7 +369,7 @@ class GroupingExpert(PushingExpert):
             *(0.5 * (src.center + goal)),
             math.atan2(d[1], d[0]),
             0.5 * length,
-            self.approach.half_extent_across(src) + 0.005,
+            approach.half_extent_across(src) + 0.005,
         )
         others = state.boxes(exclude=(self.source, self.task.target_index))
         return all(float(lane.signed_distance(b.corners()).min()) > 0.0 for b in others)

@@ -23,7 +23,9 @@ The way in (:class:`Approach`) is straight in along a side's normal, the block b
 when the area out from both sides is crowded or off the workspace, sliding along the target from
 beyond one of its ends, the block end-on. The one whose staging point the block reaches by the
 shortest clear route is taken (crowded ones cost more, end approaches a little more; a near tie
-between the sides is broken at random), re-chosen if it becomes crowded, and the slot's position
+between the sides is broken at random), re-chosen if it becomes crowded or proves blocked (the
+block reached its staging point and its lane was still refused), and given up for another one
+that the block already lies on (near that one's slot, its lane clear); the slot's position
 along the target is drawn per episode from the expert's seeded generator, so demonstrations vary.
 """
 

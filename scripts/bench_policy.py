@@ -151,7 +151,7 @@ def bench_latency(policy: Policy, batch: dict[str, torch.Tensor], repeats: int, 
     data = policy._prepare(batch)
     b = batch[keys.STATE].shape[0]
     goal2 = policy.goal_encoder.cfg_pair(data)
-    features, state = policy._observation(data)
+    features, state = policy._observation(data, goal2[:b])
     obs2 = policy.obs_encoder(torch.cat([features, features]), torch.cat([state, state]), goal2)
     x2 = torch.randn(2 * b, policy.horizon, keys.ACTION_DIM, device=device)
     t2 = torch.rand(2 * b, device=device)

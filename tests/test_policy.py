@@ -73,8 +73,10 @@ def test_predict_chunk_shape_units_and_determinism():
         policy.predict_chunk(batch, torch.zeros(2, 16, 6))
 
 
-@pytest.mark.parametrize("conditioning", ["prompt", "goal_image"])
-def test_guidance_is_the_documented_combination_in_one_batched_pass(conditioning: str):
+@pytest.mark.parametrize(
+    ("conditioning", "encoder"), [("prompt", "cnn"), ("goal_image", "cnn"), ("prompt", "objects_flat")]
+)
+def test_guidance_is_the_documented_combination_in_one_batched_pass(conditioning: str, encoder: str):
     """With K=1 the chunk is x0 + v(x0, 0), linear in v, so in robot units
     chunk(gamma) = gamma * chunk(g, no CFG) + (1 - gamma) * chunk(null, no CFG)."""
     batch = synthetic_batch(2)
@@ -87,7 +89,9 @@ def test_guidance_is_the_documented_combination_in_one_batched_pass(conditioning
 
     def chunk(b: dict[str, torch.Tensor], gamma: float) -> torch.Tensor:
         return (
-            tiny_policy(conditioning, cfg_scale=gamma, num_inference_steps=1).eval().predict_chunk(b, noise)
+            tiny_policy(conditioning, encoder=encoder, cfg_scale=gamma, num_inference_steps=1)
+            .eval()
+            .predict_chunk(b, noise)
         )
 
     cond, null = chunk(batch, 1.0), chunk(null_batch, 1.0)
@@ -107,11 +111,14 @@ def test_denoiser_sees_2b_rows_once_per_step_and_the_encoder_once_per_chunk():
     assert calls["denoiser"] == [6] * policy.num_inference_steps and calls["encoder"] == 1
 
 
-@pytest.mark.parametrize("conditioning", ["prompt", "goal_image"])
-def test_null_goal_replaces_the_goal_everywhere(conditioning: str):
+@pytest.mark.parametrize(
+    ("conditioning", "encoder"), [("prompt", "cnn"), ("goal_image", "cnn"), ("prompt", "objects_flat")]
+)
+def test_null_goal_replaces_the_goal_everywhere(conditioning: str, encoder: str):
     """gamma = 0 uses only the null rows: then no change of the goal may reach the output
-    (it would if g still entered the observation tokens or the AdaLN)."""
-    policy = tiny_policy(conditioning, cfg_scale=0.0).eval()
+    (it would if g still entered the observation tokens, the AdaLN or, for the goal-relative
+    object features, the encoder)."""
+    policy = tiny_policy(conditioning, encoder=encoder, cfg_scale=0.0).eval()
     batch = synthetic_batch(2)
     other = synthetic_batch(2, seed=7)
     changed = {**batch, keys.GOAL: other[keys.GOAL], keys.GOAL_IMAGE: other[keys.GOAL_IMAGE]}

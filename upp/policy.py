@@ -260,8 +260,17 @@ class Policy(nn.Module):
                 out[key] = self._normalizer(key).normalize(out[key].float())
         return out
 
-    def _observation(self, batch: Mapping[str, Tensor]) -> tuple[Tensor, Tensor]:
-        """(perception features (B, T_obs, F), normalized state (B, T_obs, 7))."""
+    @property
+    def _encoder_reads_goal(self) -> bool:
+        """The encoder reads the prompt's goal vector (``ObjectTokenEncoder(goal_relative=True)``);
+        under goal-image or no conditioning there is none and it gets None."""
+        return bool(getattr(self.encoder, "reads_goal", False)) and self.conditioning == "prompt"
+
+    def _observation(self, batch: Mapping[str, Tensor], goal: Tensor) -> tuple[Tensor, Tensor]:
+        """(perception features (B, T_obs, [N,] F), normalized state (B, T_obs, 7)). ``goal`` is the
+        goal feature after the null substitution (for the prompt: the goal vector itself)."""
+        if getattr(self.encoder, "reads_goal", False):
+            return self.encoder(batch, goal if self._encoder_reads_goal else None), batch[keys.STATE]
         return self.encoder(batch), batch[keys.STATE]
 
     # ------------------------------------------------------------------ training
@@ -271,7 +280,7 @@ class Policy(nn.Module):
         data = self._prepare(batch)
         drop = self.goal_encoder.drop_mask(b, self._device())  # (B,) null-goal rows (training only)
         goal = self.goal_encoder(data, force_drop=drop)  # (B, G)
-        features, state = self._observation(data)
+        features, state = self._observation(data, goal)
         obs_tokens = self.obs_encoder(features, state, goal)  # (B, T_obs, D)
         example = self.objective.training_example(data[keys.ACTION])
         pred = self.denoiser(example.noisy, example.time, obs_tokens, goal)  # (B, T_pred, 7)
@@ -286,17 +295,23 @@ class Policy(nn.Module):
         """Encode a prepared batch once and return the (guided) denoiser ``(x, time) -> prediction``.
 
         With guidance, the observation tokens are built for 2B rows (conditional, then null goal)
-        and every solver step is one denoiser call on 2B rows.
+        and every solver step is one denoiser call on 2B rows. Perception runs once, on B rows
+        (an encoder that reads the goal, a cheap low-dim one, runs on the 2B rows instead).
         """
-        features, state = self._observation(data)  # perception runs once, on B rows
+        b = data[keys.STATE].shape[0]
         if not self.uses_guidance:
-            goal = self.goal_encoder(
-                data, force_drop=torch.zeros(state.shape[0], dtype=torch.bool, device=state.device)
-            )
+            goal = self.goal_encoder(data, force_drop=torch.zeros(b, dtype=torch.bool, device=self._device()))
+            features, state = self._observation(data, goal)
             obs_tokens = self.obs_encoder(features, state, goal)
             return lambda x, time: self.denoiser(x, time, obs_tokens, goal)
         goal2 = self.goal_encoder.cfg_pair(data)  # (2B, G): g rows then null rows
-        obs2 = self.obs_encoder(torch.cat([features, features]), torch.cat([state, state]), goal2)
+        if self._encoder_reads_goal:
+            data2 = {k: torch.cat([v, v]) for k, v in data.items() if k != keys.GOAL_IMAGE}
+            features2, state2 = self._observation(data2, goal2)
+        else:
+            features, state = self._observation(data, goal2[:b])
+            features2, state2 = torch.cat([features, features]), torch.cat([state, state])
+        obs2 = self.obs_encoder(features2, state2, goal2)
         return guided_model_fn(lambda x, time: self.denoiser(x, time, obs2, goal2), self.cfg_scale)
 
     def sample_normalized(self, batch: Mapping[str, Tensor], noise: Tensor | None = None) -> Tensor:

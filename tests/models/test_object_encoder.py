@@ -125,3 +125,30 @@ def test_flat_layout_gives_one_token_per_step_from_every_slot():
     assert obs(out, torch.randn(1, 2, 7), torch.randn(1, 8)).shape == (1, 2, 16)
     with pytest.raises(ValueError, match="layout"):
         ObjectTokenEncoder(CameraConfig(), layout="set")
+
+
+def test_prompt_points_back_project_onto_the_table_and_vanish_for_the_null_goal():
+    from upp.prompt import Prompt, null_goal
+
+    enc = ObjectTokenEncoder(CameraConfig(), ee_relative_scale_m=0.1, goal_relative=True)
+    assert enc.reads_goal and enc.num_features == OBJECT_TOKEN_FEATURES + 6
+    xy = torch.tensor([[0.3, 0.1], [0.2, -0.2], [0.42, 0.25]])
+    torch.testing.assert_close(enc.back_project(enc.project(xy)), xy, atol=1e-5, rtol=0)
+    # A displacement prompt clicked on two table points gives those points back.
+    w, h = 320, 240
+    u = enc.project(xy[:2]) * torch.tensor([w, h])
+    goal = Prompt("displacement", tuple(u[0].tolist()), tuple(u[1].tolist()), (w, h)).goal_vector()
+    goals = torch.from_numpy(np.stack([goal, null_goal()]))
+    p1, p2 = enc.prompt_points(goals)
+    torch.testing.assert_close(p1[0], xy[0], atol=1e-4, rtol=0)
+    torch.testing.assert_close(p2[0], xy[1], atol=1e-4, rtol=0)
+    assert torch.all(p1[1] == 0) and torch.all(p2[1] == 0)
+    # Features: object offsets from P1 and P2 / 0.1 m; zero for the null goal and without a goal.
+    poses = env_state([(0.25, 0.0, 0.0)], batch=2)
+    ee = torch.zeros(2, 2, keys.STATE_DIM)
+    f = enc.object_features(poses, ee, goals)
+    torch.testing.assert_close(f[0, 0, 0, -4:], torch.tensor([0.5, 1.0, -0.5, -2.0]), atol=1e-3, rtol=0)
+    assert torch.all(f[1, ..., -4:] == 0)
+    assert torch.all(enc.object_features(poses, ee, None)[..., -4:] == 0)
+    with pytest.raises(ValueError, match="ee_relative_scale_m"):
+        ObjectTokenEncoder(CameraConfig(), goal_relative=True)

@@ -53,7 +53,12 @@ def tiny_policy(
             CameraConfig(), hidden_dim=32, out_dim=16, ee_relative_scale_m=0.1
         ),
         "objects_flat": lambda: ObjectTokenEncoder(
-            CameraConfig(), hidden_dim=32, out_dim=16, ee_relative_scale_m=0.1, layout="flat"
+            CameraConfig(),
+            hidden_dim=32,
+            out_dim=16,
+            ee_relative_scale_m=0.1,
+            layout="flat",
+            goal_relative=True,
         ),
     }
     enc = encoders[encoder]()

@@ -16,6 +16,7 @@ class EnvStateEncoder(nn.Module):
     image_encoder = None  # no images: no shared backbone for goal images
     normalizes_env_state = True  # the policy min-max normalizes ENV_STATE before forward
     reads_raw_state = False  # True: the policy also passes keys.STATE_RAW (robot units)
+    reads_goal = False  # True: forward(batch, goal) also takes g after the null-goal substitution
     _out_dim: int
 
     @property

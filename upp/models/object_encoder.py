@@ -29,6 +29,16 @@ object positions fits to 10-13 mm, one given the same poses in the world frame t
 The offsets use the raw EE position (``keys.STATE_RAW``, passed by the policy), not the
 min-max-normalized q.
 
+With ``goal_relative`` (the ``objects`` config), four more: each object's offset from the two
+prompt points back-projected onto the table through the same calibration, ``(P1 - xy) / scale``
+and ``(P2 - xy) / scale`` (for singulation, whose goal vector holds a direction, P2 is the point a
+tenth of the image along it from u1). Where to push a block depends on where the goal lies from it
+in the table frame; in image coordinates that is a perspective map the model would have to learn
+from a few hundred demonstrations (measured: without these the policy pushes blocks straight ahead
+whatever the prompt). The goal comes from the policy *after* the null-goal substitution, so the
+null goal (dropout, CFG's null branch) zeroes these features like every other use of g; under
+goal-image conditioning there are no prompt points and they are zero throughout.
+
 ``layout``: ``"tokens"`` (one token per object, as above) or ``"flat"`` (the features of all slots
 concatenated per step -> MLP -> one token per step; the ``objects`` config). Measured: the DiT
 policy with EE-relative features, regressing the same targets for 1,000 steps, fits to 12-16 mm
@@ -48,6 +58,7 @@ from torch import Tensor, nn
 
 from upp import keys
 from upp.models.lowdim_encoder import EnvStateEncoder
+from upp.prompt import GOAL_DIM, task_index
 from upp.sim.camera import look_at_rotation
 
 OBJECT_TOKEN_FEATURES = 7  # without the EE-relative offsets (2 more with ee_relative_scale_m)
@@ -69,6 +80,10 @@ class ObjectTokenEncoder(EnvStateEncoder):
         ee_relative_scale_m: add each object's offset from the EE position, divided by this length
             (None: no offsets, the features of checkpoints trained before they existed).
         layout: ``"tokens"`` (one per object) or ``"flat"`` (one per step; see the module doc).
+        goal_relative: add each object's offset from the back-projected prompt points (needs
+            ``ee_relative_scale_m`` for the length scale). The policy passes the goal vector under
+            prompt conditioning and None otherwise (goal image: no prompt points, zeros as for
+            the null goal).
     """
 
     normalizes_env_state = False  # reads object poses in robot units (the policy leaves them raw)
@@ -83,8 +98,12 @@ class ObjectTokenEncoder(EnvStateEncoder):
         out_dim: int = 128,
         ee_relative_scale_m: float | None = None,
         layout: str = "tokens",
+        goal_relative: bool = False,
     ) -> None:
         super().__init__()
+        if goal_relative and ee_relative_scale_m is None:
+            raise ValueError("goal_relative=True needs ee_relative_scale_m (the offsets' length scale)")
+        self.goal_relative = bool(goal_relative)
         if layout not in LAYOUTS:
             raise ValueError(f"layout must be one of {list(LAYOUTS)}, got {layout!r}")
         self.layout = layout
@@ -133,7 +152,9 @@ class ObjectTokenEncoder(EnvStateEncoder):
         self.register_buffer("ws_half", torch.tensor((bounds[:, 1] - bounds[:, 0]) / 2, dtype=torch.float32))
         self.point_height_m = float(point_height_m)
         self._out_dim = out_dim
-        self.num_features = OBJECT_TOKEN_FEATURES + (2 if self.reads_raw_state else 0)
+        self.num_features = (
+            OBJECT_TOKEN_FEATURES + (2 if self.reads_raw_state else 0) + (4 if self.goal_relative else 0)
+        )
         in_dim = self.num_features * (keys.MAX_OBJECTS if layout == "flat" else 1)
         self.mlp = nn.Sequential(
             nn.Linear(in_dim, hidden_dim),
@@ -149,6 +170,11 @@ class ObjectTokenEncoder(EnvStateEncoder):
         return self.ee_relative_scale_m is not None
 
     @property
+    def reads_goal(self) -> bool:
+        """True: ``forward`` takes the goal vector g (after null substitution) as well."""
+        return self.goal_relative
+
+    @property
     def tokens_per_step(self) -> int:
         return keys.MAX_OBJECTS if self.layout == "tokens" else 1
 
@@ -159,9 +185,30 @@ class ObjectTokenEncoder(EnvStateEncoder):
         depth = cam[..., 2:].clamp_min(1e-3)  # table points are always in front of the camera
         return self.focal * cam[..., :2] / depth + self.centre
 
-    def object_features(self, env_state: Tensor, ee_state: Tensor | None = None) -> Tensor:
+    def back_project(self, uv: Tensor) -> Tensor:
+        """Table points (..., 2) at ``point_height_m`` seen at normalized image coordinates ``uv`` (..., 2)
+        (the inverse of ``project``)."""
+        ray_cam = torch.cat([(uv - self.centre) / self.focal, torch.ones_like(uv[..., :1])], dim=-1)
+        ray = ray_cam @ self.rot_cam_to_world.T  # (..., 3) world direction
+        # Rays of image points below the horizon meet the table; clamp keeps others finite.
+        t = (self.point_height_m - self.camera_pos_m[2]) / ray[..., 2:].clamp_max(-1e-3)
+        return self.camera_pos_m[:2] + t * ray[..., :2]
+
+    def prompt_points(self, goal: Tensor) -> tuple[Tensor, Tensor]:
+        """(P1, P2) table points (B, 2) of a goal vector batch (B, 8); zero for the null goal."""
+        if goal.dim() != 2 or goal.shape[-1] != GOAL_DIM:
+            raise ValueError(f"goal must be (B, {GOAL_DIM}), got {tuple(goal.shape)}")
+        u1, second = goal[:, 4:6], goal[:, 6:8]
+        singulation = goal[:, 1 + task_index("singulation")] > 0.5
+        u2 = torch.where(singulation[:, None], u1 + 0.1 * second, second)
+        valid = (goal[:, 0] < 0.5).to(goal.dtype)[:, None]  # the null goal has no points
+        return self.back_project(u1) * valid, self.back_project(u2) * valid
+
+    def object_features(
+        self, env_state: Tensor, ee_state: Tensor | None = None, goal: Tensor | None = None
+    ) -> Tensor:
         """(B, T, MAX_OBJECTS * 4) poses in robot units [+ EE state (B, T, 7) in robot units]
-        -> (B, T, MAX_OBJECTS, num_features) features."""
+        [+ goal vector (B, 8)] -> (B, T, MAX_OBJECTS, num_features) features."""
         b, t, d = env_state.shape
         if d != keys.ENV_STATE_DIM:
             raise ValueError(f"{keys.ENV_STATE!r} must have {keys.ENV_STATE_DIM} features, got {d}")
@@ -177,11 +224,20 @@ class ObjectTokenEncoder(EnvStateEncoder):
                     f"({keys.STATE_RAW!r}, passed by the policy), got {got}"
                 )
             parts.append((xy - ee_state[:, :, None, :2]) / self.ee_relative_scale_m)
+        if self.goal_relative:
+            if goal is None:  # no prompt (goal-image conditioning): the null goal's zeros
+                parts.append(torch.zeros_like(xy.repeat(1, 1, 1, 2)))
+            else:
+                if goal.shape[0] != b:
+                    raise ValueError(f"goal must have {b} rows like the poses, got {tuple(goal.shape)}")
+                valid = (goal[:, 0] < 0.5).to(xy.dtype)[:, None, None, None]
+                for point in self.prompt_points(goal.float()):
+                    parts.append((point[:, None, None, :] - xy) / self.ee_relative_scale_m * valid)
         return torch.cat(parts, dim=-1) * present  # empty slots: all zeros
 
-    def forward(self, batch: Mapping[str, Tensor]) -> Tensor:
+    def forward(self, batch: Mapping[str, Tensor], goal: Tensor | None = None) -> Tensor:
         ee = batch.get(keys.STATE_RAW) if self.reads_raw_state else None
-        feats = self.object_features(batch[keys.ENV_STATE].float(), ee)  # (B, T, N, F)
+        feats = self.object_features(batch[keys.ENV_STATE].float(), ee, goal)  # (B, T, N, F)
         if self.layout == "flat":
             return self.mlp(feats.flatten(2))  # (B, T, out_dim)
         return self.mlp(feats)  # (B, T, N, out_dim)

@@ -11,3 +11,6 @@ ee_relative_scale_m: 0.1
 out_dim: 128
 # One token per step from all slots (flat) or one per object (tokens); see upp.models.object_encoder.
 layout: flat
+# Each object's offset from the prompt points back-projected onto the table (prompt conditioning
+# only; the goal-image baseline sets it false).
+goal_relative: true

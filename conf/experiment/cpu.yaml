@@ -1,8 +1,8 @@
 # @package _global_
 # run with: upp-train experiment=cpu data.root=outputs/datasets/small
-# The CPU preset: object tokens (object poses projected into the prompt's image frame,
-# upp.models.object_encoder) + prompt, chunk-relative actions, a 4 x 128 DiT, at 96 x 128 images for
-# the rollout videos. See README "Measured here" for the measurements behind it.
+# The CPU preset: object poses as one flat token per step with their offsets from the EE and from the
+# back-projected prompt points (upp.models.object_encoder) + prompt, chunk-relative actions, a
+# 4 x 128 DiT, at 96 x 128 images for the rollout videos. See README "Measured here" for the measurements behind it.
 defaults:
   - override /data: lerobot
   - override /model/encoder: objects
@@ -48,7 +48,9 @@ optim:
   scheduler:
     warmup_steps: 200
 trainer:
-  max_steps: 6000
+  # 18k steps: ~35 min at ~550 samples/s on one core. Measured on the paper-size data: 28 / 12 / 34
+  # on Table I against 10 / 0 / 28 at 6k (README). The quickstart trains 6k (its 30 min budget).
+  max_steps: 18000
   log_every_n_steps: 25
   num_sanity_val_steps: 0
 callbacks:

@@ -10,7 +10,7 @@ here"). This encoder projects every object's top-face centre through the table c
 calibration into normalized image coordinates (the goal vector's frame, ``upp.prompt``), so
 "which object is under u1" becomes a comparison of two numbers in one token.
 
-One token per object and observation step (not one flat vector per step): the observation
+With ``layout="tokens"``, one token per object and observation step: the observation
 encoder concatenates q_t and the goal g onto every token, so each token holds the clicked pixels
 and its own object's projection side by side, and the denoiser's cross-attention can pick the
 prompted object. The set has no slot order to learn (no slot embedding); empty slots are
@@ -44,7 +44,9 @@ concatenated per step -> MLP -> one token per step; the ``objects`` config). Mea
 policy with EE-relative features, regressing the same targets for 1,000 steps, fits to 12-16 mm
 with flat tokens and 17-23 mm with one token per object: the per-object set makes the denoiser's
 cross-attention find the prompted object and relate it to the others on its own, which a 4-block
-CPU-size model learns slowly. The flat layout reads slots in their order (the env's object order).
+CPU-size model learns slowly. The flat layout reads slots in their order (the env's object order)
+and gives up the set structure; the EE and prompt-point offsets carry what the per-object
+comparison did.
 """
 
 from __future__ import annotations

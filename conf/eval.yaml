@@ -23,6 +23,8 @@ use_ema: true
 # Override the policy's guidance scale / solver steps (null: as trained).
 cfg_scale: null
 num_inference_steps: null
+# Actions executed per chunk, T_exec (null: as trained; at most T_pred).
+n_action_steps: null
 # Episodes per setting recorded as mp4 (prompt drawn).
 videos_per_setting: 1
 # Offset into the evaluation seed stream (eval seeds never coincide with training scenes).

@@ -10,7 +10,7 @@ import torch
 from tests.hydra_utils import compose_config
 from upp import keys
 from upp.checkpoint import load_policy
-from upp.eval.run import evaluate
+from upp.eval.run import evaluate, load_for_eval
 from upp.export import example_batch, export_from_config, exported_chunk_fn, load_exported
 from upp.sim.config import EnvConfig
 from upp.train import train
@@ -68,6 +68,22 @@ def test_upp_eval_runs_an_exported_file(tiny_checkpoint: Path, tmp_path: Path):
     assert (tmp_path / "eval" / "eval_smoke.json").is_file() and (
         tmp_path / "eval" / "eval_smoke.md"
     ).is_file()
+
+
+def test_eval_overrides_t_exec_for_both_file_kinds(tiny_checkpoint: Path, tmp_path: Path):
+    out = tmp_path / "policy.pt"
+    export_from_config(
+        compose_config("export", [f"checkpoint={tiny_checkpoint}", f"output={out}"], output_dir=tmp_path)
+    )
+    for path in (tiny_checkpoint, out):
+        trained = load_for_eval(path)
+        assert load_for_eval(path, n_action_steps=None).n_action_steps == trained.n_action_steps
+        loaded = load_for_eval(path, n_action_steps=1)
+        assert loaded.n_action_steps == 1 and loaded.describe["n_action_steps"] == 1
+        with pytest.raises(ValueError, match="T_exec"):
+            load_for_eval(path, n_action_steps=0)
+        with pytest.raises(ValueError, match=f"T_pred={trained.horizon}"):
+            load_for_eval(path, n_action_steps=trained.horizon + 1)
 
 
 def _load_script(name: str):

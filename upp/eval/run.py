@@ -36,6 +36,7 @@ class LoadedPolicy:
     conditioning: str
     n_obs_steps: int
     n_action_steps: int
+    horizon: int
     image_hw: tuple[int, int]
     describe: dict[str, Any]
     observation_keys: tuple[str, ...]
@@ -51,6 +52,7 @@ class LoadedPolicy:
             conditioning=policy.conditioning,
             n_obs_steps=policy.n_obs_steps,
             n_action_steps=policy.n_action_steps,
+            horizon=policy.horizon,
             image_hw=(int(image_hw[0]), int(image_hw[1])),
             describe=policy.describe() if describe is None else describe,
             observation_keys=tuple(policy.observation_keys),
@@ -64,8 +66,15 @@ def load_for_eval(
     use_ema: bool = True,
     cfg_scale: float | None = None,
     num_inference_steps: int | None = None,
+    n_action_steps: int | None = None,
 ) -> LoadedPolicy:
-    """A ``.ckpt`` from upp-train (eager policy) or a ``.pt`` from upp-export (TorchScript)."""
+    """A ``.ckpt`` from upp-train (eager policy) or a ``.pt`` from upp-export (TorchScript).
+
+    ``cfg_scale``, ``num_inference_steps`` and ``n_action_steps`` (T_exec) override the trained values;
+    None keeps them. T_exec is a rollout setting, so it can also be changed for an exported file.
+    """
+    if n_action_steps is not None and int(n_action_steps) < 1:
+        raise ValueError(f"n_action_steps (T_exec) must be >= 1, got {n_action_steps}")
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"policy file {str(path)!r} does not exist")
@@ -83,7 +92,8 @@ def load_for_eval(
             "tasks": run_cfg.get("data", {}).get("tasks", "all"),
             "seed": run_cfg.get("seed"),
         }
-        return LoadedPolicy.from_policy(policy, (shape["image_height"], shape["image_width"]), describe)
+        loaded = LoadedPolicy.from_policy(policy, (shape["image_height"], shape["image_width"]), describe)
+        return _with_t_exec(loaded, n_action_steps)
     if cfg_scale is not None or num_inference_steps is not None:
         raise ValueError(
             "cfg_scale / num_inference_steps are fixed inside an exported file; re-export to change them"
@@ -95,16 +105,31 @@ def load_for_eval(
         raise ValueError(f"{str(path)!r} records no image_shape; re-export it with this version of upp")
     names = [n for n in meta["inputs"] if n != "noise"]
     goal_keys = tuple(n for n in names if n in (keys.GOAL, keys.GOAL_IMAGE))
-    return LoadedPolicy(
+    loaded = LoadedPolicy(
         chunk_fn=exported_chunk_fn(module, meta),
         conditioning=meta["conditioning"],
         n_obs_steps=int(meta["n_obs_steps"]),
         n_action_steps=int(meta["n_action_steps"]),
+        horizon=int(meta["output"]["shape"][1]),
         image_hw=tuple(int(v) for v in meta["image_shape"]),
         describe=meta,
         observation_keys=tuple(n for n in names if n not in goal_keys),
         goal_keys=goal_keys,
     )
+    return _with_t_exec(loaded, n_action_steps)
+
+
+def _with_t_exec(policy: LoadedPolicy, n_action_steps: int | None) -> LoadedPolicy:
+    """``policy`` executing ``n_action_steps`` actions per chunk (None: as trained)."""
+    if n_action_steps is None:
+        return policy
+    if int(n_action_steps) > policy.horizon:
+        raise ValueError(
+            f"n_action_steps (T_exec) {n_action_steps} exceeds the chunk length T_pred={policy.horizon}"
+        )
+    policy = dataclasses.replace(policy, n_action_steps=int(n_action_steps))
+    policy.describe = {**policy.describe, "n_action_steps": int(n_action_steps)}
+    return policy
 
 
 def suite_episodes(
@@ -171,7 +196,14 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     t0 = time.time()
     if cfg.get("torch_threads"):
         torch.set_num_threads(int(cfg.torch_threads))
-    policy = load_for_eval(cfg.checkpoint, cfg.device, cfg.use_ema, cfg.cfg_scale, cfg.num_inference_steps)
+    policy = load_for_eval(
+        cfg.checkpoint,
+        cfg.device,
+        cfg.use_ema,
+        cfg.cfg_scale,
+        cfg.num_inference_steps,
+        cfg.get("n_action_steps"),
+    )
     env_config = env_config_for(cfg.env, policy.image_hw)
     episodes = suite_episodes(cfg.suite, cfg.prompt_kind, cfg.videos_per_setting, cfg.seed_offset)
     out = Path(cfg.output_dir)

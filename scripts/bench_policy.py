@@ -86,8 +86,15 @@ def fake_stats() -> dict[str, dict[str, torch.Tensor]]:
     lo = torch.tensor([0.15, -0.3, 0.0, -1.0, -1.0, -1.0, -1.0])
     hi = torch.tensor([0.45, 0.3, 0.02, 1.0, 1.0, 1.0, 1.0])
     env = {"min": torch.full((keys.ENV_STATE_DIM,), -1.0), "max": torch.full((keys.ENV_STATE_DIM,), 1.0)}
+    # Chunk-relative actions (action_frame=relative, the cpu preset): offsets of a few cm.
+    rel = torch.tensor([0.1, 0.1, 0.02, 1.0, 1.0, 1.0, 1.0])
     mk = lambda a, b: {"min": a, "max": b, "mean": (a + b) / 2, "std": (b - a) / 4}  # noqa: E731
-    return {keys.STATE: mk(lo, hi), keys.ACTION: mk(lo, hi), keys.ENV_STATE: mk(env["min"], env["max"])}
+    return {
+        keys.STATE: mk(lo, hi),
+        keys.ACTION: mk(lo, hi),
+        keys.ACTION_RELATIVE: mk(-rel, rel),
+        keys.ENV_STATE: mk(env["min"], env["max"]),
+    }
 
 
 def fake_batch(b: int, shape: dict[str, int], device: torch.device) -> dict[str, torch.Tensor]:

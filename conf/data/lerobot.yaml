@@ -3,6 +3,9 @@
 # Single-task baselines: data.tasks=displacement (or a list: data.tasks=[grouping,singulation]).
 _target_: upp.data.datamodule.PushDataModule
 root: ${paths.data_dir}/push
+# More datasets trained on together with root (same features), e.g. policy-takeover recovery
+# demonstrations (upp-collect takeover.checkpoint=...): data.extra_roots=[/abs/path/paper_takeover].
+extra_roots: []
 tasks: all
 val_fraction: 0.1
 batch_size: 32

@@ -186,6 +186,36 @@ def test_relative_action_stats_cover_every_unpadded_window_step(dataset, episode
     np.testing.assert_allclose(st["mean"], rel.mean(0), rtol=1e-5, atol=1e-6)
 
 
+def test_extra_roots_concatenate_windows_and_pool_stats(dataset, episodes, tmp_path):
+    extra_eps = [make_episode(s, n) for s, n in [(10, 8), (11, 6), (12, 4)]]
+    extra = write_dataset(tmp_path / "extra", extra_eps)
+    dm = datamodule(dataset, tmp_path, extra_roots=[extra])
+    everything = [*episodes, *extra_eps]
+    assert len(dm.train_set) == sum(ep.length for ep in everything)
+    first_extra = sum(ep.length for ep in episodes)
+    np.testing.assert_array_equal(  # the extra dataset's windows follow the first one's
+        dm.train_set[first_extra][keys.STATE].numpy(), extra_eps[0].data[keys.STATE][[0] * T_OBS]
+    )
+    action = np.concatenate([ep.data[keys.ACTION] for ep in everything]).astype(np.float64)
+    st = dm.stats[keys.ACTION]
+    np.testing.assert_allclose(st["min"], action.min(0), rtol=1e-6)
+    np.testing.assert_allclose(st["max"], action.max(0), rtol=1e-6)
+    np.testing.assert_allclose(st["mean"], action.mean(0), rtol=1e-6)
+    split = datamodule(dataset, tmp_path, extra_roots=[extra], val_fraction=0.34)
+    assert len(split.train_set) + len(split.val_set) == len(dm.train_set)
+    with pytest.raises(ValueError, match="distinct"):
+        PushDataModule(dataset, extra_roots=[dataset])
+    with pytest.raises(TypeError, match="list of dataset folders"):
+        PushDataModule(dataset, extra_roots=str(extra))
+    with pytest.raises(ValueError, match="no episodes of tasks"):
+        datamodule(
+            dataset,
+            tmp_path,
+            extra_roots=[write_dataset(tmp_path / "g", [make_episode(20, 5, "grouping")])],
+            tasks=["singulation"],
+        )
+
+
 def test_trains_on_a_dataset_written_by_lerobot(tmp_path):
     dm = datamodule(LEROBOT_FIXTURE, tmp_path, image_height=24, image_width=32)
     batch = next(iter(dm.train_dataloader()))

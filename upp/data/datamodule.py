@@ -4,18 +4,24 @@
 the episodes of the requested skills, splits them by episode (seeded, stratified by skill),
 decodes the cameras once into the frame cache at the training resolution, and computes the
 normalization statistics on the training split. Configured by ``conf/data/lerobot.yaml``.
+
+``extra_roots`` adds more datasets of the same features (e.g. the policy-takeover recovery
+demonstrations of ``upp-collect takeover.checkpoint=...``, DAgger-style): each is validated, filtered
+and split the same way, the splits are concatenated and the statistics pooled over all of them.
 """
 
 from __future__ import annotations
 
 import hashlib
 import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import lightning as L
 import numpy as np
 import torch
-from torch.utils.data import DataLoader
+from torch.utils.data import ConcatDataset, DataLoader, Dataset
 
 from upp import keys
 from upp.data.cache import FrameCache
@@ -27,7 +33,7 @@ from upp.data.windows import (
     WindowDataset,
     collate_batch,
     episode_table,
-    normalization_stats,
+    pooled_normalization_stats,
     select_episodes,
     split_episodes,
 )
@@ -39,6 +45,30 @@ def default_cache_dir(root: Path, cache_root: Path) -> Path:
     """``cache_root/<dataset name>-<hash of its absolute path>``: one folder per dataset."""
     digest = hashlib.sha1(str(Path(root).resolve()).encode()).hexdigest()[:8]
     return Path(cache_root) / f"{Path(root).name}-{digest}"
+
+
+@dataclass
+class _Source:
+    """One dataset folder: its low-dim columns, episode table, frame caches and train/val episodes."""
+
+    root: Path
+    columns: dict
+    table: object
+    frames: dict
+    train: np.ndarray
+    val: np.ndarray
+
+
+def _windows(sources: list[_Source], split: str, n_obs_steps: int, horizon: int) -> Dataset | None:
+    """The ``split`` ("train" / "val") windows of every source, concatenated (None: no episode)."""
+    sets = [
+        WindowDataset(s.columns, s.frames, s.table, getattr(s, split), n_obs_steps, horizon)
+        for s in sources
+        if len(getattr(s, split))
+    ]
+    if not sets:
+        return None
+    return sets[0] if len(sets) == 1 else ConcatDataset(sets)
 
 
 class PushDataModule(L.LightningDataModule):
@@ -53,6 +83,7 @@ class PushDataModule(L.LightningDataModule):
         image_height, image_width: training resolution (frames are cached at it).
         seed: split seed and shuffling seed.
         cache_root: where frame caches live (one sub-folder per dataset).
+        extra_roots: more dataset folders trained on together with ``root`` (same split rules).
     """
 
     def __init__(
@@ -68,6 +99,7 @@ class PushDataModule(L.LightningDataModule):
         image_width: int = 320,
         seed: int = 0,
         cache_root: str | Path = "outputs/cache",
+        extra_roots: Sequence[str | Path] = (),
     ) -> None:
         super().__init__()
         if batch_size < 1 or num_workers < 0:
@@ -78,44 +110,59 @@ class PushDataModule(L.LightningDataModule):
         self.batch_size, self.num_workers, self.seed = batch_size, num_workers, seed
         self.n_obs_steps, self.horizon = n_obs_steps, horizon
         self.image_hw = (int(image_height), int(image_width))
-        self.cache_dir = default_cache_dir(self.root, Path(cache_root))
-        self.train_set: WindowDataset | None = None
-        self.val_set: WindowDataset | None = None
+        if isinstance(extra_roots, str | Path):
+            raise TypeError(f"extra_roots must be a list of dataset folders, got {extra_roots!r}")
+        self.extra_roots = [Path(r) for r in extra_roots]
+        if len({p.resolve() for p in [self.root, *self.extra_roots]}) != 1 + len(self.extra_roots):
+            raise ValueError(
+                f"dataset folders must be distinct, got root={root} extra_roots={list(extra_roots)}"
+            )
+        self.cache_root = Path(cache_root)
+        self.cache_dir = default_cache_dir(self.root, self.cache_root)
+        self.train_set: Dataset | None = None
+        self.val_set: Dataset | None = None
         self._stats: dict[str, dict[str, torch.Tensor]] | None = None
 
     def setup(self, stage: str | None = None) -> None:
         if self.train_set is not None:
             return
-        reader = LeRobotReader(self.root)
+        sources = [self._load(self.root), *(self._load(root, need_val=False) for root in self.extra_roots)]
+        self.train_set = _windows(sources, "train", self.n_obs_steps, self.horizon)
+        self.val_set = _windows(sources, "val", self.n_obs_steps, self.horizon)
+        self._stats = pooled_normalization_stats(
+            [(s.columns, s.table, s.train) for s in sources], self.horizon
+        )
+        for s in sources:
+            counts = {t: int(np.sum(np.array(s.table.tasks)[s.train] == t)) for t in self.tasks}
+            log.info("%s: %d train episodes %s, %d val episodes", s.root, len(s.train), counts, len(s.val))
+        log.info(
+            "%d train windows, %d val windows",
+            len(self.train_set),
+            len(self.val_set) if self.val_set is not None else 0,
+        )
+
+    def _load(self, root: Path, need_val: bool = True) -> _Source:
+        """Validate ``root``, keep the requested skills, split by episode, cache its frames.
+        ``need_val``: refuse a ``val_fraction`` that leaves this dataset no validation episode."""
+        reader = LeRobotReader(root)
         reader.validate()
         columns = reader.read_columns([*LOW_DIM_KEYS, keys.PROMPT])
         table = episode_table(reader, columns[keys.PROMPT], self.image_hw)
         chosen = select_episodes(table, self.tasks)
         if len(chosen) == 0:
             raise ValueError(
-                f"{self.root} has no episodes of tasks {list(self.tasks)}; it has {reader.task_counts()}"
+                f"{root} has no episodes of tasks {list(self.tasks)}; it has {reader.task_counts()}"
             )
         train, val = split_episodes(chosen, table.tasks, self.val_fraction, self.seed)
-        if self.val_fraction > 0 and len(val) == 0:
+        if need_val and self.val_fraction > 0 and len(val) == 0:
             raise ValueError(
-                f"val_fraction={self.val_fraction} leaves no validation episode out of {len(chosen)}"
+                f"val_fraction={self.val_fraction} leaves no validation episode out of {len(chosen)} in {root}"
             )
+        cache_dir = default_cache_dir(root, self.cache_root)
         frames = {
-            cam: FrameCache.build_or_load(reader, cam, *self.image_hw, self.cache_dir) for cam in keys.CAMERAS
+            cam: FrameCache.build_or_load(reader, cam, *self.image_hw, cache_dir) for cam in keys.CAMERAS
         }
-        shape = dict(n_obs_steps=self.n_obs_steps, horizon=self.horizon)
-        self.train_set = WindowDataset(columns, frames, table, train, **shape)
-        self.val_set = WindowDataset(columns, frames, table, val, **shape) if len(val) else None
-        self._stats = normalization_stats(columns, table, train, self.horizon)
-        counts = {t: int(np.sum(np.array(table.tasks)[train] == t)) for t in self.tasks}
-        log.info(
-            "%s: %d train episodes %s (%d windows), %d val episodes",
-            self.root,
-            len(train),
-            counts,
-            len(self.train_set),
-            len(val),
-        )
+        return _Source(root, columns, table, frames, train, val)
 
     @property
     def stats(self) -> dict[str, dict[str, torch.Tensor]]:
@@ -124,7 +171,7 @@ class PushDataModule(L.LightningDataModule):
             raise RuntimeError("PushDataModule.stats needs setup() first")
         return self._stats
 
-    def _loader(self, dataset: WindowDataset, shuffle: bool) -> DataLoader:
+    def _loader(self, dataset: Dataset, shuffle: bool) -> DataLoader:
         sampler = EpochShuffleSampler(len(dataset), seed=self.seed) if shuffle else None
         return DataLoader(
             dataset,

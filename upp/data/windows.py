@@ -128,17 +128,35 @@ def normalization_stats(
     """``{key: {min, max, mean, std}}`` (float32 tensors of shape (D,)) over every frame of
     ``episodes``, for the low-dimensional keys; with ``horizon`` (T_pred) also
     ``keys.ACTION_RELATIVE``: the chunk-relative actions of every window (un-padded steps only)."""
-    rows = np.concatenate([np.arange(table.starts[e], table.starts[e] + table.lengths[e]) for e in episodes])
-    out = {key: summary_stats(torch.from_numpy(np.asarray(arrays[key][rows]))) for key in LOW_DIM_KEYS}
+    return pooled_normalization_stats([(arrays, table, episodes)], horizon)
+
+
+def pooled_normalization_stats(
+    parts: Sequence[tuple[Mapping[str, np.ndarray], EpisodeTable, np.ndarray]], horizon: int | None = None
+) -> dict:
+    """:func:`normalization_stats` over the union of several datasets' ``(arrays, table, episodes)``."""
+    per_key: dict[str, list[np.ndarray]] = {key: [] for key in LOW_DIM_KEYS}
+    chunks = []
+    for arrays, table, episodes in parts:
+        if len(episodes) == 0:
+            continue
+        rows = np.concatenate(
+            [np.arange(table.starts[e], table.starts[e] + table.lengths[e]) for e in episodes]
+        )
+        for key in LOW_DIM_KEYS:
+            per_key[key].append(np.asarray(arrays[key][rows]))
+        if horizon is not None:
+            state = torch.from_numpy(np.asarray(arrays[keys.STATE], dtype=np.float64))
+            action = torch.from_numpy(np.asarray(arrays[keys.ACTION], dtype=np.float64))
+            for e in episodes:
+                s, n = int(table.starts[e]), int(table.lengths[e])
+                for k in range(min(horizon, n)):  # a_{t+k} - q_t for every t with t + k inside the episode
+                    now = state[s : s + n - k]
+                    chunks.append(relative_to_state(action[s + k : s + n, None], now)[:, 0])
+    if not per_key[LOW_DIM_KEYS[0]]:
+        raise ValueError("normalization statistics need at least one episode")
+    out = {key: summary_stats(torch.from_numpy(np.concatenate(v))) for key, v in per_key.items()}
     if horizon is not None:
-        state = torch.from_numpy(np.asarray(arrays[keys.STATE], dtype=np.float64))
-        action = torch.from_numpy(np.asarray(arrays[keys.ACTION], dtype=np.float64))
-        chunks = []
-        for e in episodes:
-            s, n = int(table.starts[e]), int(table.lengths[e])
-            for k in range(min(horizon, n)):  # a_{t+k} - q_t for every t with t + k inside the episode
-                now = state[s : s + n - k]
-                chunks.append(relative_to_state(action[s + k : s + n, None], now)[:, 0])
         out[keys.ACTION_RELATIVE] = summary_stats(torch.cat(chunks))
     return out
 

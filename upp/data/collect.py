@@ -9,6 +9,11 @@ order. Workers return episode arrays; the parent process owns the one
 scene seed and the skill as the LeRobot task string. Results are written in submission order, so
 the dataset does not depend on the number of workers or on their timing.
 
+Policy takeover (``takeover.checkpoint=PATH``, :mod:`upp.data.takeover`): a trained policy drives
+the first steps of every episode and the expert takes over; only the expert's part is kept, with
+the lead-in length in the episode's metadata. Collect these into their own dataset and train on
+both with ``data.extra_roots``.
+
 Resuming: running the same command again continues the dataset. Seeds already recorded (the
 writer's record of finished scenes) are skipped, an episode interrupted mid-commit is recovered
 or dropped by the writer, and seeds whose episode failed are remembered in
@@ -19,6 +24,8 @@ a duplicate (task, scene seed)).
 from __future__ import annotations
 
 import concurrent.futures as cf
+import dataclasses
+import functools
 import json
 import logging
 import multiprocessing as mp
@@ -42,7 +49,7 @@ log = logging.getLogger(__name__)
 
 STATE_FILE = "meta/upp_collection.json"
 """Collection provenance kept with the dataset: settings, and the seeds whose episode failed."""
-RESUME_KEYS = ("scenes", "seed_offset", "env", "expert")
+RESUME_KEYS = ("scenes", "seed_offset", "env", "expert", "takeover")
 """Settings a resumed collection must share with the dataset (episode counts may grow)."""
 
 
@@ -119,24 +126,49 @@ class CollectionState:
 
 
 def _settings(cfg: DictConfig) -> dict[str, Any]:
-    """What defines the dataset's distribution (compared on resume), plus the episode counts."""
-    return {
+    """What defines the dataset's distribution (compared on resume), plus the episode counts.
+    ``takeover`` only when a policy drives first (datasets without one record none)."""
+    settings = {
         "scenes": OmegaConf.to_container(cfg.collect.scenes, resolve=True),
         "episodes": OmegaConf.to_container(cfg.collect.episodes, resolve=True),
         "seed_offset": int(cfg.seed_offset),
         "env": OmegaConf.to_container(cfg.env, resolve=True),
         "expert": OmegaConf.to_container(cfg.expert, resolve=True),
     }
+    takeover = _takeover(cfg)
+    if takeover.enabled:
+        settings["takeover"] = dataclasses.asdict(takeover)
+    return settings
+
+
+def _takeover(cfg: DictConfig) -> Any:
+    from upp.data.takeover import TakeoverConfig
+
+    node = cfg.get("takeover")
+    return (
+        TakeoverConfig(**OmegaConf.to_container(node, resolve=True)) if node is not None else TakeoverConfig()
+    )
 
 
 # ----------------------------------------------------------------------------------- workers
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(env_config: Any, expert_config: Any) -> None:
-    """Per-process setup: headless rendering and one env per scene preset, built lazily."""
+def _init_worker(env_config: Any, expert_config: Any, takeover: Any = None) -> None:
+    """Per-process setup: headless rendering, one env per scene preset (built lazily) and, for a
+    takeover collection, the policy (one torch thread: the workers share the cores)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    _WORKER.update(env_config=env_config, expert_config=expert_config, envs={})
+    lead_in = None
+    if takeover is not None and takeover.enabled:
+        import torch
+
+        from upp.data.takeover import PolicyLeadIn
+
+        torch.set_num_threads(1)
+        lead_in = PolicyLeadIn(takeover, (int(env_config.image_height_px), int(env_config.image_width_px)))
+    _WORKER.update(
+        env_config=env_config, expert_config=expert_config, envs={}, takeover=takeover, lead_in=lead_in
+    )
 
 
 def _run_episode(task: str, scene: str, seed: int) -> Any:
@@ -147,12 +179,23 @@ def _run_episode(task: str, scene: str, seed: int) -> Any:
     envs = _WORKER["envs"]
     if scene not in envs:
         envs[scene] = PushEnv(replace(_WORKER["env_config"], scene=scene, scene_split="train"))
-    episode = run_expert_episode(envs[scene], seed, config=_WORKER["expert_config"], record=True)
+    lead_in = _WORKER["lead_in"]
+    drive = None
+    if lead_in is not None:
+        steps = _WORKER["takeover"].lead_in_steps(seed, task)
+        drive = functools.partial(_drive, lead_in, steps)
+    episode = run_expert_episode(
+        envs[scene], seed, config=_WORKER["expert_config"], record=True, lead_in=drive
+    )
     if episode.task != task:
         raise RuntimeError(f"scene preset {scene!r} produced a {episode.task} task, expected {task}")
     if not episode.success:
         episode.frames = None
     return episode
+
+
+def _drive(lead_in: Any, steps: int, env: Any, obs: Any, info: Any) -> Any:
+    return lead_in(env, obs, info, steps)
 
 
 class _InlineExecutor(cf.Executor):
@@ -258,15 +301,16 @@ def _collect_into(
         return [t for t in by_task if kept[t] + inflight[t] < need[t] and submitted[t] < budget[t]]
 
     inflight = dict.fromkeys(have, 0)
+    takeover = _takeover(cfg)
     if workers == 0:
-        _init_worker(env_config, expert_config)
+        _init_worker(env_config, expert_config, takeover)
         executor: cf.Executor = _InlineExecutor()
     else:
         executor = cf.ProcessPoolExecutor(
             workers,
             mp_context=mp.get_context("spawn"),
             initializer=_init_worker,
-            initargs=(env_config, expert_config),
+            initargs=(env_config, expert_config, takeover),
         )
     pending: deque[tuple[str, int, cf.Future]] = deque()
     window = max(1, 2 * workers)
@@ -303,6 +347,7 @@ def _collect_into(
                         env_state=frames[keys.ENV_STATE],
                         scene_seed=seed,
                         metadata={
+                            **({"lead_in_steps": episode.lead_in_steps} if takeover.enabled else {}),
                             "scene": by_task[task].scene,
                             "expert_length": episode.length,
                             "others_moved_m": round(episode.others_moved_m, 5),

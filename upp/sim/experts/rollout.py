@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import math
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -49,6 +51,15 @@ class ExpertEpisode:
     max_speed_m_s: float
     stats: ExpertStats
     frames: dict[str, np.ndarray] | None = field(default=None, repr=False)
+    lead_in_steps: int = 0
+    """Control steps another controller drove before the expert took over (``lead_in``); ``length``
+    and ``frames`` cover the expert's part only."""
+
+
+LeadIn = Callable[
+    [Any, dict[str, np.ndarray], dict[str, Any]], tuple[dict[str, np.ndarray], dict[str, Any], bool]
+]
+"""(env, observation, info) just after reset -> (observation, info, ended) when the expert takes over."""
 
 
 def run_expert_episode(
@@ -58,12 +69,26 @@ def run_expert_episode(
     scene: SceneSpec | None = None,
     config: ExpertConfig | None = None,
     record: bool = True,
+    lead_in: LeadIn | None = None,
 ) -> ExpertEpisode:
     """Reset ``env`` with scene ``seed`` (or ``scene``), run the expert for the resolved task until
     the episode terminates or is truncated. With ``record`` the camera images are rendered and
-    every (observation, action) pair kept; without, only the physics runs (``step_state``)."""
+    every (observation, action) pair kept; without, only the physics runs (``step_state``).
+
+    ``lead_in`` (e.g. :class:`upp.data.takeover.PolicyLeadIn`) drives first; the expert then
+    re-plans from the state it was left in, and only the expert's part is recorded and measured.
+    An episode that ends during the lead-in is a failure ("ended during the lead-in").
+    """
+    if lead_in is not None and not record:
+        raise ValueError("a lead_in controller needs record=True (it reads the env's observations)")
     obs, info = env.reset(seed=int(seed), options={"scene": scene} if scene is not None else None)
     task = info["task"]
+    lead_steps = 0
+    if lead_in is not None:
+        obs, info, ended = lead_in(env, obs, info)
+        lead_steps = int(info.get("tick", 0))
+        if ended:
+            return _lead_in_ended(seed, task.task, info, lead_steps)
     expert = make_expert(task.task, env.config, config, expert_rng(seed, task.task))
     ee = env.ee_pose()
     expert.reset(planar_state(env, ee, info["object_poses"]), task)
@@ -105,11 +130,30 @@ def run_expert_episode(
         prompt=info["prompt"],
         success=bool(info["success"]),
         failure=info["failure"],
-        length=int(info["tick"]),
+        length=int(info["tick"]) - lead_steps,
         errors={k: float(v) if math.isfinite(v) else float("inf") for k, v in info["errors"].items()},
         others_moved_m=others_moved,
         path_length_m=path_len,
         max_speed_m_s=max_speed,
         stats=expert.stats,
         frames=frames,
+        lead_in_steps=lead_steps,
+    )
+
+
+def _lead_in_ended(seed: int, task: str, info: dict[str, Any], lead_steps: int) -> ExpertEpisode:
+    """The record of an episode that terminated or ran out of time before the expert took over."""
+    return ExpertEpisode(
+        scene_seed=int(seed),
+        task=task,
+        prompt=info["prompt"],
+        success=False,
+        failure=f"ended during the lead-in ({info.get('failure') or 'success or time limit'})",
+        length=0,
+        errors={k: float(v) if math.isfinite(v) else float("inf") for k, v in info["errors"].items()},
+        others_moved_m=0.0,
+        path_length_m=0.0,
+        max_speed_m_s=0.0,
+        stats=ExpertStats(),
+        lead_in_steps=lead_steps,
     )

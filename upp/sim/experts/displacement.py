@@ -23,17 +23,17 @@ ROUTE_EDGE_MARGIN_M = 0.04
 """Route corners stay this far inside the EE workspace (room for the pusher behind the block)."""
 
 
-def block_route(
+def find_block_route(
     state: PlanarState,
     source: int,
     goal_xy_m: np.ndarray,
     workspace: Workspace,
     rng: np.random.Generator,
     obstacles: list[int] | None = None,
-) -> list[np.ndarray]:
+) -> list[np.ndarray] | None:
     """Waypoints for the block's centre from where it is to ``goal_xy_m`` that keep it clear of the
     ``obstacles`` (default: every other block): first with room for a broadside sweep, then for an
-    end-on one, else straight."""
+    end-on one; None when neither fits inside ``workspace`` (less a margin for the pusher)."""
     keep = obstacles if obstacles is not None else [i for i in range(state.n_objects) if i != source]
     others = state.boxes(exclude=tuple(i for i in range(state.n_objects) if i not in keep))
     start = state.object_poses[source, :2]
@@ -45,7 +45,20 @@ def block_route(
             return list(plan_path(start, goal_xy_m, others, clearance, region, rng, jitter=0.1))
         except NoPathError:
             continue
-    return [np.asarray(goal_xy_m, dtype=np.float64)]
+    return None
+
+
+def block_route(
+    state: PlanarState,
+    source: int,
+    goal_xy_m: np.ndarray,
+    workspace: Workspace,
+    rng: np.random.Generator,
+    obstacles: list[int] | None = None,
+) -> list[np.ndarray]:
+    """:func:`find_block_route`, else straight to the goal."""
+    route = find_block_route(state, source, goal_xy_m, workspace, rng, obstacles)
+    return route if route is not None else [np.asarray(goal_xy_m, dtype=np.float64)]
 
 
 class DisplacementExpert(PushingExpert):

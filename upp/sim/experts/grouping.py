@@ -19,14 +19,15 @@ one error at a time, most important first:
 4. *press*: on the line and close, push it into the slot, aimed short by the reach of its leading
    corner while still turned; flush contact with the target's side finishes the alignment.
 
-The way in (:class:`Approach`) is straight in along a side's normal, the block broadside, or,
-when the area out from both sides is crowded or off the workspace, sliding along the target from
-beyond one of its ends, the block end-on. The one whose staging point the block reaches by the
-shortest clear route is taken (crowded ones cost more, end approaches a little more; a near tie
+The way in (:class:`Approach`) is straight in along a side's normal, the block broadside, or, when
+the area out from both sides is crowded or off the workspace, sliding along the target from beyond
+one of its ends, the block end-on. The one whose staging point the block reaches by the shortest
+clear route is taken (crowded ones cost more, ones that no clear route reaches or whose staging
+point leaves the EE no room behind the block much more, end approaches a little more; a near tie
 between the sides is broken at random), re-chosen if it becomes crowded or proves blocked (the
-block reached its staging point and its lane was still refused), and given up for another one
-that the block already lies on (near that one's slot, its lane clear); the slot's position
-along the target is drawn per episode from the expert's seeded generator, so demonstrations vary.
+block reached its staging point and its lane was still refused), and given up for another one that
+the block already lies on (near that one's slot, its lane clear); the slot's position along the
+target is drawn per episode from the expert's seeded generator, so demonstrations vary.
 """
 
 from __future__ import annotations
@@ -38,9 +39,9 @@ import numpy as np
 
 from upp.sim.experts.base import PushingExpert
 from upp.sim.experts.config import PushIntent
-from upp.sim.experts.displacement import block_route
+from upp.sim.experts.displacement import find_block_route
 from upp.sim.experts.geometry import Box, angle_diff_mod_pi, box_gap, perp, unit
-from upp.sim.experts.planner import Workspace, path_length
+from upp.sim.experts.planner import path_length
 from upp.sim.experts.state import PlanarState
 
 GAP_M = 0.004
@@ -60,9 +61,15 @@ EE_ROOM_M = 0.01
 SIDE_TIE_M = 0.03
 """Route lengths to the two sides' staging points this close count as a tie (either side)."""
 CROWDED_COST_M = 0.3
-"""Extra cost of a side whose staging area is crowded or off the reachable workspace."""
+"""Extra cost of an approach whose way in holds another block."""
+OFF_REACH_COST_M = 0.5
+"""Extra cost of an approach whose staging point is off the reachable workspace (the EE cannot get
+behind the block there): a block brought onto its way in stayed there, no face to push it in."""
 ROUTE_INSET_M = 0.03
 """The block's route keeps this much further inside the workspace than displacement's."""
+NO_ROUTE_COST_M = 0.5
+"""Extra cost of an approach whose staging point no clear route reaches (the target and its
+neighbours fence it off): the straight line there shoves them along."""
 SLOT_SHIFT_M = 0.008
 """Half range of the random shift of the slot along the target's long axis."""
 LINE_OUT_M = (0.01, 0.30)
@@ -181,18 +188,20 @@ class GroupingExpert(PushingExpert):
         return [Approach(side, end) for side in (1.0, -1.0) for end in (0.0, 1.0, -1.0)]
 
     def _cost(self, state: PlanarState, approach: Approach) -> float:
-        """Route length (m) of the block to the staging point of ``approach``; crowded ones cost more."""
+        """Route length (m) of the block to the staging point of ``approach``; ones without a clear
+        route, crowded or off the reachable workspace cost more."""
         assert self.task is not None and self.task.target_index is not None
-        route = block_route(
-            state,
-            self.source,
-            self._staging(state, approach),
-            self._route_region(),
-            self.rng,
-            [i for i in range(state.n_objects) if i != self.source],
+        start = state.object_poses[self.source, :2]
+        staging = self._staging(state, approach)
+        route = self._route(state, staging)
+        length = (
+            path_length(start, np.array(route))
+            if route
+            else NO_ROUTE_COST_M + path_length(start, staging[None])
         )
-        crowded = CROWDED_COST_M if self._crowded(state, approach) else 0.0
-        return path_length(state.object_poses[self.source, :2], np.array(route)) + crowded
+        if self._off_reach(state, approach):
+            return length + OFF_REACH_COST_M
+        return length + (CROWDED_COST_M if self._lane_occupied(state, approach) else 0.0)
 
     def _reconsider(self, state: PlanarState, force: bool = False) -> None:
         """When the chosen approach has become crowded (the target or a neighbour moved), take
@@ -222,22 +231,34 @@ class GroupingExpert(PushingExpert):
         goal, out = self._slot(state, approach)
         return goal + out * approach.staging_m
 
-    def _route_region(self) -> Workspace:
-        """Where the block's route may run: well inside the workspace (room to push from behind)."""
-        return self.workspace.shrunk(ROUTE_INSET_M)
+    def _route(self, state: PlanarState, staging: np.ndarray) -> list[np.ndarray] | None:
+        """A clear route of the block's centre (around the other blocks and the target) to
+        ``staging``, well inside the workspace (room to push from behind); None when there is none."""
+        obstacles = [i for i in range(state.n_objects) if i != self.source]
+        region = self.workspace.shrunk(ROUTE_INSET_M)
+        return find_block_route(state, self.source, staging, region, self.rng, obstacles)
 
     def _crowded(self, state: PlanarState, approach: Approach) -> bool:
         """Whether the block's way in of ``approach`` (from its staging point into the slot) holds
         another block, or the staging point lies off the reachable workspace."""
-        assert self.task is not None and self.task.target_index is not None
+        return self._off_reach(state, approach) or self._lane_occupied(state, approach)
+
+    def _off_reach(self, state: PlanarState, approach: Approach) -> bool:
+        """Whether the staging point of ``approach`` lies too near the workspace edge, or the EE
+        could not get behind the block there to push it in."""
         src = state.box(self.source)
         goal, out = self._slot(state, approach)
         staging = goal + out * approach.staging_m
-        # The EE must also fit behind the block at the staging point (an end approach's block
-        # reaches much further out than a broadside one's).
+        # (an end approach's block reaches much further out than a broadside one's)
         behind = staging + out * (approach.half_extent_along(src) + self.footprint.radius_m + EE_ROOM_M)
-        if not self.workspace.shrunk(EDGE_MARGIN_M).contains(staging) or not self.workspace.contains(behind):
-            return True
+        inside = self.workspace.shrunk(EDGE_MARGIN_M).contains(staging)
+        return not (inside and self.workspace.contains(behind))
+
+    def _lane_occupied(self, state: PlanarState, approach: Approach) -> bool:
+        """Whether another block lies in the way in of ``approach`` (its staging point to its slot)."""
+        assert self.task is not None and self.task.target_index is not None
+        src = state.box(self.source)
+        goal, out = self._slot(state, approach)
         lane = Box(
             *(goal + out * 0.5 * approach.staging_m),
             math.atan2(out[1], out[0]),
@@ -391,8 +412,7 @@ class GroupingExpert(PushingExpert):
         """Follow a route (around the other blocks and the target) to the staging point."""
         p = state.object_poses[self.source, :2]
         if not self.route:
-            obstacles = [i for i in range(state.n_objects) if i != self.source]
-            self.route = block_route(state, self.source, staging, self._route_region(), self.rng, obstacles)
+            self.route = self._route(state, staging) or [staging]
         self.route[-1] = staging  # the target may have moved a little
         while len(self.route) > 1 and np.linalg.norm(self.route[0] - p) < SWITCH_M:
             self.route.pop(0)

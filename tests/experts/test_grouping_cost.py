@@ -1,0 +1,67 @@
+"""The grouping expert's costing of the ways in: a staging point fenced off by the target and a
+neighbour (no clear route) or lying where the EE cannot get behind the block costs more than any
+reachable one."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from upp.sim.config import EnvConfig
+from upp.sim.experts import make_expert
+from upp.sim.experts.displacement import block_route, find_block_route
+from upp.sim.experts.grouping import (
+    NO_ROUTE_COST_M,
+    OFF_REACH_COST_M,
+    ROUTE_INSET_M,
+    Approach,
+    GroupingExpert,
+)
+from upp.sim.experts.state import PlanarState
+from upp.sim.spec import TaskSpec
+
+HALF = (0.06, 0.015)  # a 120 x 30 mm block
+CFG = EnvConfig()  # workspace x 0.15-0.45 m, y -0.30-0.30 m
+
+
+def _expert(poses: list[list[float]], seed: int = 0) -> tuple[GroupingExpert, PlanarState]:
+    """A grouping expert reset on ``poses`` (target first, then the source, then any others)."""
+    state = PlanarState(np.array(poses), np.tile(HALF, (len(poses), 1)), np.array([0.17, 0.0]), 0.0)
+    expert = make_expert("grouping", CFG, rng=np.random.default_rng(seed))
+    assert isinstance(expert, GroupingExpert)
+    expert.reset(state, TaskSpec("grouping", 1, target_index=0))
+    return expert, state
+
+
+# The target lies along x across the middle of the (30 cm deep) workspace, a neighbour beside its
+# +y side (in the way of its +y slot); the source is further out on +y. The -y side can only be
+# reached through them.
+FENCED = [[0.30, 0.0, 0.0], [0.30, 0.20, 0.0], [0.30, 0.05, 0.0]]
+
+
+def test_a_fenced_off_staging_point_has_no_route_and_costs_more():
+    for seed in range(3):
+        expert, state = _expert(FENCED, seed)
+        staging = expert._staging(state, Approach(-1.0))
+        region = expert.workspace.shrunk(ROUTE_INSET_M)
+        rng = np.random.default_rng(seed)
+        assert find_block_route(state, 1, staging, region, rng, [0, 2]) is None
+        # displacement's variant goes straight through the target and its neighbour
+        assert np.allclose(block_route(state, 1, staging, region, rng, [0, 2]), [staging])
+        straight_m = float(np.linalg.norm(staging - state.object_poses[1, :2]))
+        assert expert._cost(state, Approach(-1.0)) >= NO_ROUTE_COST_M + straight_m
+        # the +y slot, its way in held by the neighbour, is still the better bet
+        assert expert._cost(state, Approach(-1.0)) > expert._cost(state, Approach(1.0))
+        assert expert.approach != Approach(-1.0)
+
+
+def test_a_staging_point_the_ee_cannot_get_behind_costs_more():
+    # The target lies along x near the workspace's x_min: beyond its -x end there is no room for
+    # the block end-on plus the EE behind it; beyond its +x end there is.
+    expert, state = _expert([[0.22, 0.0, 0.0], [0.30, 0.15, 0.0]])
+    for side in (1.0, -1.0):
+        assert expert._off_reach(state, Approach(side, -1.0))
+        assert not expert._off_reach(state, Approach(side, 1.0))
+        staging = expert._staging(state, Approach(side, -1.0))
+        straight_m = float(np.linalg.norm(staging - state.object_poses[1, :2]))
+        assert expert._cost(state, Approach(side, -1.0)) >= OFF_REACH_COST_M + straight_m
+    assert expert.approach.end != -1.0

@@ -24,3 +24,18 @@ SHARED_DIR = REPO_ROOT.parent / "shared"
 @pytest.fixture(scope="session")
 def conf_dir() -> Path:
     return CONF_DIR
+
+
+@pytest.fixture(scope="session")
+def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``last.ckpt`` of a 3-step ``experiment=tiny`` run through ``upp.train.train`` (synthetic data)."""
+    from tests.hydra_utils import compose_config
+    from upp.train import train
+
+    out = tmp_path_factory.mktemp("tiny_train")
+    cfg = compose_config(
+        "train",
+        ["experiment=tiny", "trainer.max_steps=3", "trainer.enable_progress_bar=false", "logger=csv"],
+        output_dir=out,
+    )
+    return Path(train(cfg)["last_checkpoint"])

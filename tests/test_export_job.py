@@ -13,18 +13,6 @@ from upp.checkpoint import load_policy
 from upp.eval.run import evaluate, load_for_eval
 from upp.export import example_batch, export_from_config, exported_chunk_fn, load_exported
 from upp.sim.config import EnvConfig
-from upp.train import train
-
-
-@pytest.fixture(scope="module")
-def tiny_checkpoint(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("train")
-    cfg = compose_config(
-        "train",
-        ["experiment=tiny", "trainer.max_steps=3", "trainer.enable_progress_bar=false", "logger=csv"],
-        output_dir=out,
-    )
-    return Path(train(cfg)["last_checkpoint"])
 
 
 def test_export_matches_the_eager_policy(tiny_checkpoint: Path, tmp_path: Path):

@@ -17,7 +17,6 @@ from upp.data.takeover import PolicyLeadIn, TakeoverConfig
 from upp.sim.config import EnvConfig
 from upp.sim.env import PushEnv
 from upp.sim.experts.rollout import run_expert_episode
-from upp.train import train
 
 SMALL = dict(image_width_px=64, image_height_px=48)
 
@@ -75,17 +74,6 @@ def test_lead_in_length_is_seeded_per_scene_and_in_range():
         TakeoverConfig("p.ckpt", min_steps=4, max_steps=3)
     with pytest.raises(ValueError, match=r"needs takeover\.checkpoint"):
         PolicyLeadIn(TakeoverConfig(), (48, 64))
-
-
-@pytest.fixture(scope="module")
-def tiny_checkpoint(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("train")
-    cfg = compose_config(
-        "train",
-        ["experiment=tiny", "trainer.max_steps=2", "trainer.enable_progress_bar=false", "logger=csv"],
-        output_dir=out,
-    )
-    return Path(train(cfg)["last_checkpoint"])
 
 
 def test_collect_with_a_policy_driving_first(tiny_checkpoint: Path, tmp_path: Path):

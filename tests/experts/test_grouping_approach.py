@@ -5,24 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from upp.sim.config import EnvConfig
-from upp.sim.experts import make_expert
-from upp.sim.experts.grouping import GAP_M, PRESS_OUT_M, STAGING_M, Approach, GroupingExpert
-from upp.sim.experts.state import PlanarState
-from upp.sim.spec import TaskSpec
+from tests.experts.grouping_scenes import HALF, grouping_expert
+from upp.sim.experts.grouping import GAP_M, PRESS_OUT_M, STAGING_M, Approach
 
-HALF = (0.06, 0.015)  # a 120 x 30 mm block
-CFG = EnvConfig()  # workspace x 0.15-0.45 m, y -0.30-0.30 m
 SLOT_Y_M = 2 * HALF[1] + GAP_M  # the +y slot's centre beside a target at y = 0 along x
-
-
-def _expert(poses: list[list[float]], seed: int = 0) -> tuple[GroupingExpert, PlanarState]:
-    """A grouping expert reset on ``poses`` (target first, then the source, then any others)."""
-    state = PlanarState(np.array(poses), np.tile(HALF, (len(poses), 1)), np.array([0.17, 0.0]), 0.0)
-    expert = make_expert("grouping", CFG, rng=np.random.default_rng(seed))
-    assert isinstance(expert, GroupingExpert)
-    expert.reset(state, TaskSpec("grouping", 1, target_index=0))
-    return expert, state
 
 
 def test_an_approach_refused_at_its_staging_point_is_given_up():
@@ -31,7 +17,7 @@ def test_an_approach_refused_at_its_staging_point_is_given_up():
     staging_y = SLOT_Y_M + STAGING_M
     poses = [[0.30, 0.0, 0.0], [0.30, staging_y, 0.0], [0.42, 0.07, 0.0]]
     for seed in range(3):
-        expert, state = _expert(poses, seed)
+        expert, state = grouping_expert(poses, seed)
         expert.approach, expert.mode = Approach(1.0), "transport"
         assert not expert._ready(state, state.box(1), Approach(1.0))[0]
         expert.intent(state)
@@ -46,7 +32,7 @@ def test_a_block_already_on_another_way_in_takes_that_approach():
     out_m = 0.04
     assert out_m < PRESS_OUT_M
     for seed in range(3):
-        expert, state = _expert([[0.30, 0.0, 0.0], [0.30, -(SLOT_Y_M + out_m), 0.0]], seed)
+        expert, state = grouping_expert([[0.30, 0.0, 0.0], [0.30, -(SLOT_Y_M + out_m), 0.0]], seed)
         expert.approach, expert.mode = Approach(1.0), "transport"
         intent = expert.intent(state)
         assert expert.approach == Approach(-1.0)
@@ -56,7 +42,7 @@ def test_a_block_already_on_another_way_in_takes_that_approach():
 
 
 def test_a_block_on_its_own_way_in_keeps_its_approach():
-    expert, state = _expert([[0.30, 0.0, 0.0], [0.30, SLOT_Y_M + 0.04, 0.0]])
+    expert, state = grouping_expert([[0.30, 0.0, 0.0], [0.30, SLOT_Y_M + 0.04, 0.0]])
     expert.approach, expert.mode = Approach(1.0), "transport"
     expert.intent(state)
     assert expert.approach == Approach(1.0) and expert.mode == "press"

@@ -6,31 +6,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from upp.sim.config import EnvConfig
-from upp.sim.experts import make_expert
+from tests.experts.grouping_scenes import grouping_expert
 from upp.sim.experts.displacement import block_route, find_block_route
 from upp.sim.experts.grouping import (
     NO_ROUTE_COST_M,
     OFF_REACH_COST_M,
     ROUTE_INSET_M,
     Approach,
-    GroupingExpert,
 )
-from upp.sim.experts.state import PlanarState
-from upp.sim.spec import TaskSpec
-
-HALF = (0.06, 0.015)  # a 120 x 30 mm block
-CFG = EnvConfig()  # workspace x 0.15-0.45 m, y -0.30-0.30 m
-
-
-def _expert(poses: list[list[float]], seed: int = 0) -> tuple[GroupingExpert, PlanarState]:
-    """A grouping expert reset on ``poses`` (target first, then the source, then any others)."""
-    state = PlanarState(np.array(poses), np.tile(HALF, (len(poses), 1)), np.array([0.17, 0.0]), 0.0)
-    expert = make_expert("grouping", CFG, rng=np.random.default_rng(seed))
-    assert isinstance(expert, GroupingExpert)
-    expert.reset(state, TaskSpec("grouping", 1, target_index=0))
-    return expert, state
-
 
 # The target lies along x across the middle of the (30 cm deep) workspace, a neighbour beside its
 # +y side (in the way of its +y slot); the source is further out on +y. The -y side can only be
@@ -40,7 +23,7 @@ FENCED = [[0.30, 0.0, 0.0], [0.30, 0.20, 0.0], [0.30, 0.05, 0.0]]
 
 def test_a_fenced_off_staging_point_has_no_route_and_costs_more():
     for seed in range(3):
-        expert, state = _expert(FENCED, seed)
+        expert, state = grouping_expert(FENCED, seed)
         staging = expert._staging(state, Approach(-1.0))
         region = expert.workspace.shrunk(ROUTE_INSET_M)
         rng = np.random.default_rng(seed)
@@ -57,7 +40,7 @@ def test_a_fenced_off_staging_point_has_no_route_and_costs_more():
 def test_a_staging_point_the_ee_cannot_get_behind_costs_more():
     # The target lies along x near the workspace's x_min: beyond its -x end there is no room for
     # the block end-on plus the EE behind it; beyond its +x end there is.
-    expert, state = _expert([[0.22, 0.0, 0.0], [0.30, 0.15, 0.0]])
+    expert, state = grouping_expert([[0.22, 0.0, 0.0], [0.30, 0.15, 0.0]])
     for side in (1.0, -1.0):
         assert expert._off_reach(state, Approach(side, -1.0))
         assert not expert._off_reach(state, Approach(side, 1.0))

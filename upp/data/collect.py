@@ -183,7 +183,7 @@ def _run_episode(task: str, scene: str, seed: int) -> Any:
     drive = None
     if lead_in is not None:
         steps = _WORKER["takeover"].lead_in_steps(seed, task)
-        drive = functools.partial(_drive, lead_in, steps)
+        drive = functools.partial(lead_in, steps=steps)
     episode = run_expert_episode(
         envs[scene], seed, config=_WORKER["expert_config"], record=True, lead_in=drive
     )
@@ -192,10 +192,6 @@ def _run_episode(task: str, scene: str, seed: int) -> Any:
     if not episode.success:
         episode.frames = None
     return episode
-
-
-def _drive(lead_in: Any, steps: int, env: Any, obs: Any, info: Any) -> Any:
-    return lead_in(env, obs, info, steps)
 
 
 class _InlineExecutor(cf.Executor):

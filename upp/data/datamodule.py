@@ -30,6 +30,7 @@ from upp.data.sampler import EpochShuffleSampler, loader_generator
 from upp.data.synthetic import resolve_tasks
 from upp.data.windows import (
     LOW_DIM_KEYS,
+    EpisodeTable,
     WindowDataset,
     collate_batch,
     episode_table,
@@ -52,9 +53,9 @@ class _Source:
     """One dataset folder: its low-dim columns, episode table, frame caches and train/val episodes."""
 
     root: Path
-    columns: dict
-    table: object
-    frames: dict
+    columns: dict[str, np.ndarray]
+    table: EpisodeTable
+    frames: dict[str, FrameCache]
     train: np.ndarray
     val: np.ndarray
 

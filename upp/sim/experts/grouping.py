@@ -39,9 +39,11 @@ import numpy as np
 
 from upp.sim.experts.base import PushingExpert
 from upp.sim.experts.config import PushIntent
+from upp.sim.experts.contact import Contact, max_offset
 from upp.sim.experts.displacement import find_block_route
 from upp.sim.experts.geometry import Box, angle_diff_mod_pi, box_gap, perp, unit
 from upp.sim.experts.planner import path_length
+from upp.sim.experts.reposition import Reposition, plan_reposition, pushing_face
 from upp.sim.experts.state import PlanarState
 
 GAP_M = 0.004
@@ -112,6 +114,14 @@ ADOPT_OUT_M = 0.07
 """A block off its own approach's way in but on another's, at most this far out from that one's
 slot with its lane clear (it slid round the target, or was pushed against another of its sides),
 takes that approach: carried on to the chosen slot, it shoved the target along."""
+REPOSITION_MAX = 4
+"""Repositioning pushes per episode (see :mod:`upp.sim.experts.reposition`), at most."""
+REPOSITION_TICKS = 60
+"""A repositioning push that has not finished in this many ticks is given up."""
+TURN_EDGE_LOOK_M = 0.03
+"""A block being turned whose sideways slide would bring its centre within ``EDGE_MARGIN_M`` of
+the workspace edge in this much more travel is turned from its other long side instead (sliding
+the other way): turned on towards the edge, it left the EE no face to bring it back."""
 PRESS_SPEED_M_S = 0.04
 PRESS_MIN_M = 0.005
 """A block at (or inside) its aimed distance from the slot is still pressed towards it this much."""
@@ -183,6 +193,9 @@ class GroupingExpert(PushingExpert):
         self.mode = ""
         self.turn_sign = 1.0
         self.transport_axis: int | None = None
+        self.reposition: tuple[np.ndarray, Reposition] | None = None  # (start centre (2,), push)
+        self.reposition_ticks = 0
+        self.repositions = 0
 
     def _options(self) -> list[Approach]:
         return [Approach(side, end) for side in (1.0, -1.0) for end in (0.0, 1.0, -1.0)]
@@ -279,6 +292,9 @@ class GroupingExpert(PushingExpert):
             if self.mode != "turn":
                 self.mode = "turn"
                 self.turn_sign = self._turn_sign(state, src, staging)
+            elif self._turn_runs_off(src):
+                self.stats.count("turn_flipped")
+                self.turn_sign = -self.turn_sign
             return PushIntent(self.turn_sign * src.axes[1], TURN_SPEED_M_S, 0.05 * abs(turn), turn, True)
         ready, out, lateral = self._ready(state, src, self.approach)
         if not ready and self._adopt(state, src):
@@ -291,6 +307,10 @@ class GroupingExpert(PushingExpert):
                 return self._press(src, goal, way_out, out, lateral, turn)
             self.mode = "pursue"
             return self._pursue(src, goal, way_out, out, lateral, turn)
+        if self.mode == "reposition":
+            step = self._repositioning(src, turn)
+            if step is not None:
+                return step
         if self.mode != "transport":
             self.mode, self.route = "transport", None  # (re-)enter: plan a new route
             self.transport_axis = None
@@ -302,7 +322,55 @@ class GroupingExpert(PushingExpert):
             self._reconsider(state, force=True)
         goal, way_out = self._slot(state, self.approach)
         staging = goal + way_out * self.approach.staging_m
-        return self._along_axis(state, src, self._transport(state, staging), turn)
+        route_intent = self._transport(state, staging)
+        intent = self._along_axis(state, src, route_intent, turn)
+        return self._free_axis_face(state, src, route_intent.direction, turn) or intent
+
+    def _free_axis_face(
+        self, state: PlanarState, src: Box, route_dir: np.ndarray, turn: float
+    ) -> PushIntent | None:
+        """When the EE cannot reach the face that pushes the block along its transport axis,
+        start a repositioning push that brings it within reach (see
+        :mod:`upp.sim.experts.reposition`); None when the face is reachable or no push frees it."""
+        if self.transport_axis is None or self.repositions >= REPOSITION_MAX:
+            return None
+        others = state.boxes(exclude=(self.source,))
+
+        def reachable(box: Box, face: int) -> bool:
+            return self._face_reachable(box, face, others)
+
+        def sweep_clear(box: Box) -> bool:
+            inside = self.workspace.contains(box.center)
+            return inside and all(box_gap(box, o) > SWEEP_GAP_M for o in others)
+
+        if reachable(src, pushing_face(self.transport_axis)):
+            return None
+        push = plan_reposition(src, self.transport_axis, reachable, sweep_clear, route_dir)
+        if push is None:
+            return None
+        self.stats.count("reposition")
+        self.repositions += 1
+        self.mode, self.reposition, self.reposition_ticks = "reposition", (src.center, push), 0
+        return self._repositioning(src, turn)
+
+    def _face_reachable(self, box: Box, face: int, others: list[Box]) -> bool:
+        """Whether the EE can push ``face`` of ``box`` somewhere along it: the pre-contact pose
+        inside the workspace and the pads clear of the ``others``."""
+        lim = max_offset(box, face, self.footprint)
+        offsets = (0.0, -0.5 * lim, 0.5 * lim, -lim, lim)
+        return any(self._touches_others(box, Contact(face, s), others) is False for s in offsets)
+
+    def _repositioning(self, src: Box, turn: float) -> PushIntent | None:
+        """The repositioning push under way, its yaw held; None once it is done (or given up),
+        the transport then resuming along a new route."""
+        if self.reposition is not None and self.reposition_ticks < REPOSITION_TICKS:
+            start, push = self.reposition
+            moved_m = float((src.center - start) @ push.direction)
+            if moved_m < push.distance_m:
+                self.reposition_ticks += 1
+                return PushIntent(push.direction, self.cfg.engage_speed_m_s, push.distance_m - moved_m, turn)
+        self.reposition, self.mode = None, ""
+        return None
 
     def _along_axis(self, state: PlanarState, src: Box, intent: PushIntent, turn: float) -> PushIntent:
         """``intent`` with the yaw kept: pushed along one of the block's own axes (a face straight
@@ -428,6 +496,13 @@ class GroupingExpert(PushingExpert):
         others = state.boxes(exclude=(self.source,))
         path = [src.center + direction * d for d in np.linspace(0.01, SWEEP_M, 3)]
         return all(box_gap(src.moved(*c, src.theta), o) > SWEEP_GAP_M for c in path for o in others)
+
+    def _turn_runs_off(self, src: Box) -> bool:
+        """Whether the block being turned slides towards the workspace edge (see
+        ``TURN_EDGE_LOOK_M``) while turning it from its other side would slide it back inwards."""
+        region = self.workspace.shrunk(EDGE_MARGIN_M)
+        slide = self.turn_sign * src.axes[1] * TURN_EDGE_LOOK_M
+        return not region.contains(src.center + slide) and region.contains(src.center - slide)
 
     def _turn_sign(self, state: PlanarState, src: Box, aim: np.ndarray) -> float:
         """Which way (+-1 along the block's short axis) to push a block being turned: towards

@@ -1,0 +1,76 @@
+"""The repositioning push: when the EE cannot reach the face that moves the block along its
+transport axis (the block's end against the workspace edge), a short push on a reachable face
+brings that face within reach; and a block being turned is not slid on into the edge."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tests.experts.grouping_scenes import HALF, grouping_expert
+from upp.sim.experts.contact import face_normal
+from upp.sim.experts.geometry import Box
+from upp.sim.experts.grouping import EDGE_MARGIN_M, TURN_EDGE_LOOK_M
+from upp.sim.experts.reposition import axis_directions, plan_reposition, pushing_face
+
+# The source lies diagonally near the workspace's x_max (0.45 m), its +x end towards the edge:
+# moving it along its long axis away from the edge needs the face at that end, where the EE cannot
+# get. The target lies well inside, towards x_min.
+DIAGONAL_YAW_RAD = math.radians(45.0)
+EDGE_SCENE = [[0.22, -0.10, DIAGONAL_YAW_RAD], [0.40, 0.0, DIAGONAL_YAW_RAD]]
+
+
+def test_pushing_face_moves_the_block_along_its_axis():
+    box = Box(0.3, 0.0, 0.7, *HALF)
+    for axis, direction in enumerate(axis_directions(box)):
+        assert np.allclose(-face_normal(box, pushing_face(axis)), direction)
+    with pytest.raises(ValueError, match=r"axis must be 0\.\.3"):
+        pushing_face(4)
+
+
+def _reachable(expert, state):
+    others = state.boxes(exclude=(1,))
+    return lambda box, face: expert._face_reachable(box, face, others)
+
+
+def test_a_push_frees_the_unreachable_face_at_the_edge():
+    expert, state = grouping_expert(EDGE_SCENE)
+    src = state.box(1)
+    reachable = _reachable(expert, state)
+    away = 2  # -x of the block: down-left, away from x_max; pushed on its +x end (at the edge)
+    assert float(axis_directions(src)[away][0]) < 0
+    assert not reachable(src, pushing_face(away))
+    push = plan_reposition(src, away, reachable, lambda b: True, axis_directions(src)[away])
+    assert push is not None
+    assert push.axis != away and float(push.direction[0]) < 0  # away from the edge
+    after = src.center + push.direction * push.distance_m
+    assert reachable(src.moved(after[0], after[1], src.theta), pushing_face(away))
+    # nothing to stand on: no push
+    assert plan_reposition(src, away, reachable, lambda b: False, push.direction) is None
+    with pytest.raises(ValueError, match="unit"):
+        plan_reposition(src, away, reachable, lambda b: True, np.zeros(2))
+
+
+def test_transport_starts_a_repositioning_push_when_its_face_is_out_of_reach():
+    for seed in range(3):
+        expert, state = grouping_expert(EDGE_SCENE, seed)
+        expert.mode = "transport"
+        intent = expert.intent(state)
+        assert expert.mode == "reposition"
+        assert expert.stats.replans["reposition"] == 1
+        assert float(intent.direction[0]) < 0  # away from the edge
+
+
+def test_a_turn_sliding_into_the_edge_is_taken_from_the_other_side():
+    # The block lies near x_min (0.15 m), 38 degrees off the target's yaw; turned from the side
+    # that slides it towards -x, it would leave the EE no face to bring it back.
+    x_m = 0.15 + EDGE_MARGIN_M + 0.5 * TURN_EDGE_LOOK_M
+    expert, state = grouping_expert([[0.32, 0.0, math.pi / 2], [x_m, 0.0, 0.9]])
+    src = state.box(1)
+    expert.mode = "turn"
+    expert.turn_sign = 1.0 if float(src.axes[1][0]) < 0 else -1.0  # sliding towards x_min
+    intent = expert.intent(state)
+    assert expert.stats.replans["turn_flipped"] == 1
+    assert float(intent.direction[0]) > 0  # sliding inwards now

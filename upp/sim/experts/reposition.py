@@ -1,0 +1,84 @@
+"""Repositioning push: free the face the transport needs when the EE cannot reach it.
+
+In transport the grouping expert pushes the block along one of its own axes, its yaw held, and
+so only through the face opposite that axis. Near the workspace edge that face may lie where the
+EE cannot get (the block's end towards the edge, say, when it must come away from the edge): the
+push machine then takes a face far off the axis, and the block, its yaw held, slides along that
+face's normal, often further towards the edge, until no face brings it back. An operator first
+pushes the block a little, on a face the EE does reach, to where the wanted face comes within
+reach, then carries on. :func:`plan_reposition` finds such a short push: along another of the
+block's axes (its yaw held), its sweep clear of the other blocks, the shortest one (then the one
+nearest the wanted direction) after which the wanted face is reachable.
+
+The planner is pure geometry: the expert passes in what the EE can reach and what the block may
+sweep, so it can be tested on built scenes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from upp.sim.experts.geometry import Box
+
+REPOSITION_STEPS_M = (0.02, 0.035, 0.05, 0.07)
+"""Lengths of the repositioning pushes tried, the shortest first."""
+SWEEP_SAMPLES = 4
+"""Poses checked along a candidate push (its sweep must stay clear of the other blocks)."""
+
+
+def axis_directions(box: Box) -> list[np.ndarray]:
+    """The block's four axis directions (2,) in the transport's order: +x, +y, -x, -y (block frame)."""
+    long_axis, short_axis = box.axes
+    return [long_axis, short_axis, -long_axis, -short_axis]
+
+
+def pushing_face(axis: int) -> int:
+    """The face (see :mod:`upp.sim.experts.contact`) pushed to move a block along ``axis`` (an
+    index into :func:`axis_directions`): the one whose outward normal points the other way."""
+    if axis not in (0, 1, 2, 3):
+        raise ValueError(f"axis must be 0..3, got {axis!r}")
+    return (axis + 2) % 4
+
+
+@dataclass(frozen=True)
+class Reposition:
+    """Push the block ``distance_m`` along the unit ``direction`` (2,), its yaw held."""
+
+    axis: int
+    direction: np.ndarray
+    distance_m: float
+
+
+def plan_reposition(
+    box: Box,
+    wanted_axis: int,
+    reachable: Callable[[Box, int], bool],
+    sweep_clear: Callable[[Box], bool],
+    preferred: np.ndarray,
+) -> Reposition | None:
+    """The shortest push of ``box`` along one of its other axes (yaw held) after which the face
+    that moves it along ``wanted_axis`` is reachable; among equally short ones, the one whose
+    direction is nearest ``preferred`` (unit (2,), e.g. the block's route). ``reachable(box,
+    face)`` says whether the EE can push ``face`` of a block at that pose, ``sweep_clear(box)``
+    whether the block may stand there; None when no tried push frees the face."""
+    if not np.all(np.isfinite(preferred)) or abs(float(np.linalg.norm(preferred)) - 1.0) > 1e-6:
+        raise ValueError(f"preferred must be a unit (2,) vector, got {np.asarray(preferred).tolist()}")
+    face = pushing_face(wanted_axis)
+    directions = axis_directions(box)
+    candidates = [
+        k for k in range(4) if k != wanted_axis and reachable(box, pushing_face(k))
+    ]  # (the wanted one is unreachable, else there is nothing to free)
+    candidates.sort(key=lambda k: -float(directions[k] @ preferred))
+    for distance in REPOSITION_STEPS_M:
+        for k in candidates:
+            d = directions[k]
+            poses = [
+                box.center + d * s for s in np.linspace(distance / SWEEP_SAMPLES, distance, SWEEP_SAMPLES)
+            ]
+            moved = [box.moved(p[0], p[1], box.theta) for p in poses]
+            if all(sweep_clear(b) for b in moved) and reachable(moved[-1], face):
+                return Reposition(k, d, distance)
+    return None

@@ -44,7 +44,8 @@ def test_a_push_frees_the_unreachable_face_at_the_edge():
     assert not reachable(src, pushing_face(away))
     push = plan_reposition(src, away, reachable, lambda b: True, axis_directions(src)[away])
     assert push is not None
-    assert push.axis != away and float(push.direction[0]) < 0  # away from the edge
+    assert push.axis != away and push.freed_axis == away
+    assert float(push.direction[0]) < 0  # away from the edge
     after = src.center + push.direction * push.distance_m
     assert reachable(src.moved(after[0], after[1], src.theta), pushing_face(away))
     # nothing to stand on: no push
@@ -74,3 +75,15 @@ def test_a_turn_sliding_into_the_edge_is_taken_from_the_other_side():
     intent = expert.intent(state)
     assert expert.stats.replans["turn_flipped"] == 1
     assert float(intent.direction[0]) > 0  # sliding inwards now
+
+
+def test_no_second_repositioning_push_from_the_same_spot():
+    # The transport carried the block back to where a repositioning push began: it is not
+    # started again (the two would undo each other until the episode ran out).
+    expert, state = grouping_expert(EDGE_SCENE)
+    expert.mode = "transport"
+    expert.intent(state)
+    expert.mode, expert.reposition = "transport", None
+    expert.intent(state)
+    assert expert.stats.replans["reposition"] == 1
+    assert expert.mode == "transport"

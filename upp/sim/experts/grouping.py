@@ -116,12 +116,18 @@ slot with its lane clear (it slid round the target, or was pushed against anothe
 takes that approach: carried on to the chosen slot, it shoved the target along."""
 REPOSITION_MAX = 4
 """Repositioning pushes per episode (see :mod:`upp.sim.experts.reposition`), at most."""
+REPOSITION_AGAIN_M = 0.04
+"""No repositioning push starts this close to where an earlier one did: the transport had carried
+the block back there, and the two went on undoing each other."""
 REPOSITION_TICKS = 60
 """A repositioning push that has not finished in this many ticks is given up."""
 TURN_EDGE_LOOK_M = 0.03
 """A block being turned whose sideways slide would bring its centre within ``EDGE_MARGIN_M`` of
 the workspace edge in this much more travel is turned from its other long side instead (sliding
 the other way): turned on towards the edge, it left the EE no face to bring it back."""
+TURN_FLIPS_MAX = 3
+"""Switches of one turn to the other side, at most (where the other side proves unreachable,
+:meth:`GroupingExpert.alternative_intent` switches it back)."""
 PRESS_SPEED_M_S = 0.04
 PRESS_MIN_M = 0.005
 """A block at (or inside) its aimed distance from the slot is still pressed towards it this much."""
@@ -192,10 +198,12 @@ class GroupingExpert(PushingExpert):
         self.blocked: set[Approach] = set()
         self.mode = ""
         self.turn_sign = 1.0
+        self.turn_flips = 0  # times the current turn was switched to the other side
         self.transport_axis: int | None = None
         self.reposition: tuple[np.ndarray, Reposition] | None = None  # (start centre (2,), push)
         self.reposition_ticks = 0
         self.repositions = 0
+        self.reposition_starts: list[np.ndarray] = []  # block centres (2,) where they began
 
     def _options(self) -> list[Approach]:
         return [Approach(side, end) for side in (1.0, -1.0) for end in (0.0, 1.0, -1.0)]
@@ -290,11 +298,11 @@ class GroupingExpert(PushingExpert):
         turn = angle_diff_mod_pi(tgt.theta, src.theta)
         if abs(turn) > TURN_RAD[0] or (self.mode == "turn" and abs(turn) > TURN_RAD[1]):
             if self.mode != "turn":
-                self.mode = "turn"
+                self.mode, self.turn_flips = "turn", 0
                 self.turn_sign = self._turn_sign(state, src, staging)
-            elif self._turn_runs_off(src):
+            elif self.turn_flips < TURN_FLIPS_MAX and self._turn_runs_off(src):
                 self.stats.count("turn_flipped")
-                self.turn_sign = -self.turn_sign
+                self.turn_sign, self.turn_flips = -self.turn_sign, self.turn_flips + 1
             return PushIntent(self.turn_sign * src.axes[1], TURN_SPEED_M_S, 0.05 * abs(turn), turn, True)
         ready, out, lateral = self._ready(state, src, self.approach)
         if not ready and self._adopt(state, src):
@@ -334,6 +342,8 @@ class GroupingExpert(PushingExpert):
         :mod:`upp.sim.experts.reposition`); None when the face is reachable or no push frees it."""
         if self.transport_axis is None or self.repositions >= REPOSITION_MAX:
             return None
+        if any(np.linalg.norm(src.center - p) < REPOSITION_AGAIN_M for p in self.reposition_starts):
+            return None  # (pushed back there by the transport: it would only go round again)
         others = state.boxes(exclude=(self.source,))
 
         def reachable(box: Box, face: int) -> bool:
@@ -350,6 +360,7 @@ class GroupingExpert(PushingExpert):
             return None
         self.stats.count("reposition")
         self.repositions += 1
+        self.reposition_starts.append(src.center)
         self.mode, self.reposition, self.reposition_ticks = "reposition", (src.center, push), 0
         return self._repositioning(src, turn)
 
@@ -369,7 +380,11 @@ class GroupingExpert(PushingExpert):
             if moved_m < push.distance_m:
                 self.reposition_ticks += 1
                 return PushIntent(push.direction, self.cfg.engage_speed_m_s, push.distance_m - moved_m, turn)
-        self.reposition, self.mode = None, ""
+        if self.reposition is not None:
+            # Transport resumes along a new route, pushed along the axis just freed (taken again
+            # at once, the block was carried back to where that face was out of reach).
+            self.transport_axis = self.reposition[1].freed_axis
+        self.reposition, self.mode, self.route = None, "transport", None
         return None
 
     def _along_axis(self, state: PlanarState, src: Box, intent: PushIntent, turn: float) -> PushIntent:

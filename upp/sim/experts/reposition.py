@@ -45,11 +45,13 @@ def pushing_face(axis: int) -> int:
 
 @dataclass(frozen=True)
 class Reposition:
-    """Push the block ``distance_m`` along the unit ``direction`` (2,), its yaw held."""
+    """Push the block ``distance_m`` along the unit ``direction`` (2,) (its ``axis``), its yaw
+    held, to bring the face that pushes it along ``freed_axis`` within reach."""
 
     axis: int
     direction: np.ndarray
     distance_m: float
+    freed_axis: int
 
 
 def plan_reposition(
@@ -80,5 +82,5 @@ def plan_reposition(
             ]
             moved = [box.moved(p[0], p[1], box.theta) for p in poses]
             if all(sweep_clear(b) for b in moved) and reachable(moved[-1], face):
-                return Reposition(k, d, distance)
+                return Reposition(k, d, distance, wanted_axis)
     return None

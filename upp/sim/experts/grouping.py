@@ -7,12 +7,15 @@ one error at a time, most important first:
 
 1. *turn* (yaw error above ``TURN_RAD``, with hysteresis): push a long side with a lever arm, the
    block sliding sideways towards the staging point (unless another block or the workspace edge
-   is that way), until the yaw matches the target's (mod pi);
+   is that way), until the yaw matches the target's (mod pi); a block that slides towards the
+   workspace edge while turning is turned from its other long side instead;
 2. *transport*: push the block, its yaw held, along a clear route (around the other blocks and the
    target, well inside the workspace) to a staging point out from the slot; with the yaw held the
    block can only travel along its own axes, so it is pushed along the axis nearest the route
    (kept with hysteresis, never one that sweeps it into another block) and zig-zags along a route
-   off its axes;
+   off its axes; where the EE cannot reach the face that pushes it along that axis (near the
+   workspace edge), a short *reposition* push on a reachable face first brings that face within
+   reach (:mod:`upp.sim.experts.reposition`);
 3. *pursue*: once the block is out from the slot and within a funnel around the approach line
    (the line out from the slot along the way in) with nothing in the way, push it towards a
    point ``LOOKAHEAD_M`` ahead on that line, correcting the yaw on the way;

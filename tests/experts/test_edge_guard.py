@@ -10,7 +10,7 @@ import pytest
 
 from upp.sim.config import EnvConfig
 from upp.sim.experts import make_expert
-from upp.sim.experts.grouping import EDGE_MARGIN_M, Approach
+from upp.sim.experts.approach import EDGE_MARGIN_M, Approach
 from upp.sim.experts.state import PlanarState
 from upp.sim.spec import TaskSpec
 
@@ -67,7 +67,7 @@ def test_grouping_comes_in_from_the_side_when_its_way_in_is_clear():
         expert = make_expert("grouping", CFG, rng=np.random.default_rng(seed))
         expert.reset(state, TaskSpec("grouping", 1, target_index=0))
         assert expert.approach.end == 0.0  # beside the target, in along the side's normal
-        assert not expert._crowded(state, expert.approach)
+        assert not expert.ways.crowded(state, expert.approach)
 
 
 def test_grouping_slides_in_along_the_target_when_both_sides_are_shut():
@@ -76,8 +76,8 @@ def test_grouping_slides_in_along_the_target_when_both_sides_are_shut():
     state = _grouping_state([[0.40, 0.0, math.pi / 2], [0.25, -0.20, 0.0], [0.31, 0.0, math.pi / 2]])
     expert = make_expert("grouping", CFG, rng=np.random.default_rng(0))
     expert.reset(state, TaskSpec("grouping", 1, target_index=0))
-    assert all(expert._crowded(state, Approach(side)) for side in (1.0, -1.0))
-    assert expert.approach.end != 0.0 and not expert._crowded(state, expert.approach)
+    assert all(expert.ways.crowded(state, Approach(side)) for side in (1.0, -1.0))
+    assert expert.approach.end != 0.0 and not expert.ways.crowded(state, expert.approach)
     way_out = expert.approach.direction(state.box(0))
     assert abs(float(way_out @ state.box(0).axes[0])) == pytest.approx(1.0)  # along the target
 
@@ -87,7 +87,7 @@ def test_grouping_press_never_pushes_away_from_the_target():
     expert = make_expert("grouping", CFG, rng=np.random.default_rng(0))
     expert.reset(state, TaskSpec("grouping", 1, target_index=0))
     tgt = state.box(0)
-    goal, way_out = expert._slot(state, expert.approach)
+    goal, way_out = expert.ways.slot(state, expert.approach)
     turn = math.radians(20.0)  # still turned: aimed 2 cm short of the slot
     src = tgt.moved(*(goal + way_out * 0.01), tgt.theta - turn)  # already closer than that
     intent = expert._press(src, goal, way_out, 0.01, 0.0, turn)
@@ -108,8 +108,8 @@ def test_grouping_end_approach_is_crowded_where_the_ee_cannot_stand_behind_the_b
     inner = expert.workspace.shrunk(EDGE_MARGIN_M)
     for end in (1.0, -1.0):
         approach = Approach(1.0, end)
-        assert inner.contains(expert._staging(state, approach))
-        assert expert._crowded(state, approach)
+        assert inner.contains(expert.ways.staging(state, approach))
+        assert expert.ways.crowded(state, approach)
     # Moved 6 cm towards -x, its +x end leaves room behind the block.
     near = _grouping_state([[0.24, 0.0, 0.0], [0.24, -0.15, 0.0]])
-    assert not expert._crowded(near, Approach(1.0, 1.0))
+    assert not expert.ways.crowded(near, Approach(1.0, 1.0))

@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 
 from tests.experts.grouping_scenes import HALF, grouping_expert
-from upp.sim.experts.grouping import GAP_M, PRESS_OUT_M, STAGING_M, Approach
+from upp.sim.experts.approach import GAP_M, STAGING_M, Approach
+from upp.sim.experts.grouping import PRESS_OUT_M
 
 SLOT_Y_M = 2 * HALF[1] + GAP_M  # the +y slot's centre beside a target at y = 0 along x
 
@@ -19,7 +20,7 @@ def test_an_approach_refused_at_its_staging_point_is_given_up():
     for seed in range(3):
         expert, state = grouping_expert(poses, seed)
         expert.approach, expert.mode = Approach(1.0), "transport"
-        assert not expert._ready(state, state.box(1), Approach(1.0))[0]
+        assert not expert.ways.ready(state, state.box(1), Approach(1.0))[0]
         expert.intent(state)
         assert Approach(1.0) in expert.blocked
         assert expert.approach != Approach(1.0)

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from tests.experts.grouping_scenes import HALF, grouping_expert
+from upp.sim.experts.approach import EDGE_MARGIN_M
 from upp.sim.experts.contact import face_normal
 from upp.sim.experts.geometry import Box
-from upp.sim.experts.grouping import EDGE_MARGIN_M, TURN_EDGE_LOOK_M
+from upp.sim.experts.grouping import TURN_EDGE_LOOK_M
 from upp.sim.experts.reposition import axis_directions, plan_reposition, pushing_face
 
 # The source lies diagonally near the workspace's x_max (0.45 m), its +x end towards the edge:

@@ -22,7 +22,8 @@ one error at a time, most important first:
 4. *press*: on the line and close, push it into the slot, aimed short by the reach of its leading
    corner while still turned; flush contact with the target's side finishes the alignment.
 
-The way in (:class:`Approach`) is straight in along a side's normal, the block broadside, or, when
+The way in (:class:`~upp.sim.experts.approach.Approach`, costed by
+:class:`~upp.sim.experts.approach.WayIns`) is straight in along a side's normal, the block broadside, or, when
 the area out from both sides is crowded or off the workspace, sliding along the target from beyond
 one of its ends, the block end-on. The one whose staging point the block reaches by the shortest
 clear route is taken (crowded ones cost more, ones that no clear route reaches or whose staging
@@ -36,55 +37,22 @@ target is drawn per episode from the expert's seeded generator, so demonstration
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
+from upp.sim.experts.approach import APPROACHES, EDGE_MARGIN_M, Approach, WayIns
 from upp.sim.experts.base import PushingExpert
 from upp.sim.experts.config import PushIntent
 from upp.sim.experts.contact import Contact, max_offset
-from upp.sim.experts.displacement import find_block_route
 from upp.sim.experts.geometry import Box, angle_diff_mod_pi, box_gap, perp, unit
 from upp.sim.experts.planner import path_length
 from upp.sim.experts.reposition import Reposition, plan_reposition, pushing_face
 from upp.sim.experts.state import PlanarState
 
-GAP_M = 0.004
-"""Aimed gap between the two blocks' long sides."""
-STAGING_M = 0.07
-"""Distance of the staging point out from the goal along the side's normal."""
-STAGING_END_M = 0.10
-"""Distance of the staging point of an end approach from the goal along the target's long axis
-(the block beside the target, clear beyond its end)."""
-END_COST_M = 0.15
-"""Extra cost of an end approach (an end-on push steers the block poorly): taken when the sides'
-ways in are crowded or off the workspace."""
-EDGE_MARGIN_M = 0.04
-"""The staging point keeps this far inside the EE workspace (room for the pusher behind it)."""
-EE_ROOM_M = 0.01
-"""Slack beyond the pusher's radius behind the block at the staging point, inside the workspace."""
 SIDE_TIE_M = 0.03
 """Route lengths to the two sides' staging points this close count as a tie (either side)."""
-CROWDED_COST_M = 0.3
-"""Extra cost of an approach whose way in holds another block."""
-OFF_REACH_COST_M = 0.5
-"""Extra cost of an approach whose staging point is off the reachable workspace (the EE cannot get
-behind the block there): a block brought onto its way in stayed there, no face to push it in."""
-ROUTE_INSET_M = 0.03
-"""The block's route keeps this much further inside the workspace than displacement's."""
-NO_ROUTE_COST_M = 0.5
-"""Extra cost of an approach whose staging point no clear route reaches (the target and its
-neighbours fence it off): the straight line there shoves them along."""
 SLOT_SHIFT_M = 0.008
 """Half range of the random shift of the slot along the target's long axis."""
-LINE_OUT_M = (0.01, 0.30)
-LINE_ALONG_M = 0.03
-LINE_FUNNEL = 0.8
-"""The block pursues the approach line when it is out from the slot (beyond ``LINE_OUT_M[0]``) and
-within ``LINE_ALONG_M + LINE_FUNNEL * out`` of the line, along the target."""
-LINE_ALONG_END_M = 0.01
-LINE_FUNNEL_END = 0.3
-"""The narrower funnel of an end approach (its line runs 2 cm beside the target's side)."""
 LOOKAHEAD_M = 0.05
 """How far ahead on the approach line the pursued point runs."""
 TURN_RAD = (math.radians(30.0), math.radians(10.0))
@@ -136,41 +104,6 @@ PRESS_MIN_M = 0.005
 """A block at (or inside) its aimed distance from the slot is still pressed towards it this much."""
 
 
-def slot_pose(target: Box, source: Box, side: float, shift_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Goal centre (2,) for the source and the outward unit normal (2,) of the target side it joins."""
-    long_axis, short_axis = target.axes
-    normal = side * short_axis
-    goal = target.center + long_axis * shift_m + normal * (target.half_width_m + source.half_width_m + GAP_M)
-    return goal, normal
-
-
-@dataclass(frozen=True)
-class Approach:
-    """How the block comes into the slot beside the target's ``side`` (+-1 along the target's short
-    axis): straight in along the side's normal (``end`` = 0, pushed broadside), or sliding along
-    the target from beyond its end ``end`` (+-1 along its long axis, pushed end-on), for when the
-    area out from the side is crowded or off the workspace."""
-
-    side: float
-    end: float = 0.0
-
-    def direction(self, target: Box) -> np.ndarray:
-        """Unit vector (2,) from the slot out along the way in."""
-        return self.end * target.axes[0] if self.end else self.side * target.axes[1]
-
-    @property
-    def staging_m(self) -> float:
-        return STAGING_END_M if self.end else STAGING_M
-
-    def half_extent_along(self, source: Box) -> float:
-        """Half the block's extent (m) along its way in, once aligned with the target."""
-        return source.half_length_m if self.end else source.half_width_m
-
-    def half_extent_across(self, source: Box) -> float:
-        """Half the width (m) of the strip the block sweeps on its way in (broadside or end-on)."""
-        return source.half_width_m if self.end else source.half_length_m
-
-
 class GroupingExpert(PushingExpert):
     """Bring the source block beside the target block with the same yaw (mod pi)."""
 
@@ -180,13 +113,16 @@ class GroupingExpert(PushingExpert):
         assert self.task is not None and self.task.target_index is not None
         tgt, src = state.box(self.task.target_index), state.box(self.source)
         near_side = 1.0 if float((src.center - tgt.center) @ tgt.axes[1]) >= 0 else -1.0
-        self.shift_m = float(self.rng.uniform(-SLOT_SHIFT_M, SLOT_SHIFT_M))
+        shift_m = float(self.rng.uniform(-SLOT_SHIFT_M, SLOT_SHIFT_M))
+        self.ways = WayIns(
+            self.workspace, self.footprint, self.source, self.task.target_index, shift_m, self.rng
+        )
         # The approach whose staging point the block reaches by the shortest clear route; a near
         # tie between the two sides is broken at random (the near side more often) so that
         # demonstrations vary.
-        sides = {side: self._cost(state, Approach(side)) for side in (near_side, -near_side)}
+        sides = {side: self.ways.cost(state, Approach(side)) for side in (near_side, -near_side)}
         ends = {
-            Approach(side, end): self._cost(state, Approach(side, end)) + END_COST_M
+            Approach(side, end): self.ways.rank(state, Approach(side, end))
             for side in (1.0, -1.0)
             for end in (1.0, -1.0)
         }
@@ -208,95 +144,28 @@ class GroupingExpert(PushingExpert):
         self.repositions = 0
         self.reposition_starts: list[np.ndarray] = []  # block centres (2,) where they began
 
-    def _options(self) -> list[Approach]:
-        return [Approach(side, end) for side in (1.0, -1.0) for end in (0.0, 1.0, -1.0)]
-
-    def _cost(self, state: PlanarState, approach: Approach) -> float:
-        """Route length (m) of the block to the staging point of ``approach``; ones without a clear
-        route, crowded or off the reachable workspace cost more."""
-        assert self.task is not None and self.task.target_index is not None
-        start = state.object_poses[self.source, :2]
-        staging = self._staging(state, approach)
-        route = self._route(state, staging)
-        length = (
-            path_length(start, np.array(route))
-            if route
-            else NO_ROUTE_COST_M + path_length(start, staging[None])
-        )
-        if self._off_reach(state, approach):
-            return length + OFF_REACH_COST_M
-        return length + (CROWDED_COST_M if self._lane_occupied(state, approach) else 0.0)
-
     def _reconsider(self, state: PlanarState, force: bool = False) -> None:
         """When the chosen approach has become crowded (the target or a neighbour moved), take
         the cheapest one that is not; with ``force`` (the chosen one proved blocked at its
         staging point), the cheapest one not yet blocked, crowded or not."""
-        if not force and not self._crowded(state, self.approach):
+        if not force and not self.ways.crowded(state, self.approach):
             return
-        options = [a for a in self._options() if a not in self.blocked]
+        options = [a for a in APPROACHES if a not in self.blocked]
         if not options:  # every way in was blocked once: try them all again
             self.blocked = {self.approach}
-            options = [a for a in self._options() if a != self.approach]
-        cost = {a: self._cost(state, a) + (END_COST_M if a.end else 0.0) for a in options}
+            options = [a for a in APPROACHES if a != self.approach]
+        cost = {a: self.ways.rank(state, a) for a in options}
         best = min(cost, key=cost.__getitem__)
-        if best != self.approach and (force or not self._crowded(state, best)):
+        if best != self.approach and (force or not self.ways.crowded(state, best)):
             self.stats.count("approach_changed")
             self.approach = best
             self.route, self.transport_axis = None, None
-
-    def _slot(self, state: PlanarState, approach: Approach) -> tuple[np.ndarray, np.ndarray]:
-        """The goal centre (2,) and the unit direction (2,) of the way in of ``approach``."""
-        assert self.task is not None and self.task.target_index is not None
-        tgt, src = state.box(self.task.target_index), state.box(self.source)
-        goal, _ = slot_pose(tgt, src, approach.side, self.shift_m)
-        return goal, approach.direction(tgt)
-
-    def _staging(self, state: PlanarState, approach: Approach) -> np.ndarray:
-        goal, out = self._slot(state, approach)
-        return goal + out * approach.staging_m
-
-    def _route(self, state: PlanarState, staging: np.ndarray) -> list[np.ndarray] | None:
-        """A clear route of the block's centre (around the other blocks and the target) to
-        ``staging``, well inside the workspace (room to push from behind); None when there is none."""
-        obstacles = [i for i in range(state.n_objects) if i != self.source]
-        region = self.workspace.shrunk(ROUTE_INSET_M)
-        return find_block_route(state, self.source, staging, region, self.rng, obstacles)
-
-    def _crowded(self, state: PlanarState, approach: Approach) -> bool:
-        """Whether the block's way in of ``approach`` (from its staging point into the slot) holds
-        another block, or the staging point lies off the reachable workspace."""
-        return self._off_reach(state, approach) or self._lane_occupied(state, approach)
-
-    def _off_reach(self, state: PlanarState, approach: Approach) -> bool:
-        """Whether the staging point of ``approach`` lies too near the workspace edge, or the EE
-        could not get behind the block there to push it in."""
-        src = state.box(self.source)
-        goal, out = self._slot(state, approach)
-        staging = goal + out * approach.staging_m
-        # (an end approach's block reaches much further out than a broadside one's)
-        behind = staging + out * (approach.half_extent_along(src) + self.footprint.radius_m + EE_ROOM_M)
-        inside = self.workspace.shrunk(EDGE_MARGIN_M).contains(staging)
-        return not (inside and self.workspace.contains(behind))
-
-    def _lane_occupied(self, state: PlanarState, approach: Approach) -> bool:
-        """Whether another block lies in the way in of ``approach`` (its staging point to its slot)."""
-        assert self.task is not None and self.task.target_index is not None
-        src = state.box(self.source)
-        goal, out = self._slot(state, approach)
-        lane = Box(
-            *(goal + out * 0.5 * approach.staging_m),
-            math.atan2(out[1], out[0]),
-            0.5 * approach.staging_m + approach.half_extent_along(src),
-            approach.half_extent_across(src),
-        )
-        others = state.boxes(exclude=(self.source, self.task.target_index))
-        return any(float(lane.signed_distance(b.corners()).min()) < 0.0 for b in others)
 
     # ----------------------------------------------------------------- intent
     def intent(self, state: PlanarState) -> PushIntent:
         assert self.task is not None and self.task.target_index is not None
         tgt, src = state.box(self.task.target_index), state.box(self.source)
-        goal, way_out = self._slot(state, self.approach)
+        goal, way_out = self.ways.slot(state, self.approach)
         staging = goal + way_out * self.approach.staging_m
         turn = angle_diff_mod_pi(tgt.theta, src.theta)
         if abs(turn) > TURN_RAD[0] or (self.mode == "turn" and abs(turn) > TURN_RAD[1]):
@@ -307,10 +176,10 @@ class GroupingExpert(PushingExpert):
                 self.stats.count("turn_flipped")
                 self.turn_sign, self.turn_flips = -self.turn_sign, self.turn_flips + 1
             return PushIntent(self.turn_sign * src.axes[1], TURN_SPEED_M_S, 0.05 * abs(turn), turn, True)
-        ready, out, lateral = self._ready(state, src, self.approach)
+        ready, out, lateral = self.ways.ready(state, src, self.approach)
         if not ready and self._adopt(state, src):
-            goal, way_out = self._slot(state, self.approach)
-            ready, out, lateral = self._ready(state, src, self.approach)
+            goal, way_out = self.ways.slot(state, self.approach)
+            ready, out, lateral = self.ways.ready(state, src, self.approach)
         if ready:
             self.route = None
             if out < PRESS_OUT_M and abs(lateral) < PRESS_ALONG_M:
@@ -331,7 +200,7 @@ class GroupingExpert(PushingExpert):
             self.stats.count("staging_blocked")
             self.blocked.add(self.approach)
             self._reconsider(state, force=True)
-        goal, way_out = self._slot(state, self.approach)
+        goal, way_out = self.ways.slot(state, self.approach)
         staging = goal + way_out * self.approach.staging_m
         route_intent = self._transport(state, staging)
         intent = self._along_axis(state, src, route_intent, turn)
@@ -436,27 +305,14 @@ class GroupingExpert(PushingExpert):
         speed = float(np.clip(0.02 + 0.5 * out, 0.03, self.cfg.push_speed_m_s))
         return PushIntent(direction, speed, out + abs(lateral) + 0.05 * abs(turn), turn)
 
-    def _ready(self, state: PlanarState, src: Box, approach: Approach) -> tuple[bool, float, float]:
-        """Whether the block is on the way in of ``approach`` (out from its slot, within the
-        funnel around its line) with its lane clear, and its distances (m) out from the slot and
-        across the line."""
-        goal, way_out = self._slot(state, approach)
-        rel = src.center - goal
-        out, lateral = float(rel @ way_out), float(rel @ perp(way_out))
-        along_max, funnel = (
-            (LINE_ALONG_END_M, LINE_FUNNEL_END) if approach.end else (LINE_ALONG_M, LINE_FUNNEL)
-        )
-        on_line = LINE_OUT_M[0] < out < LINE_OUT_M[1] and abs(lateral) < along_max + funnel * out
-        return on_line and self._lane_clear(state, src, goal, approach), out, lateral
-
     def _adopt(self, state: PlanarState, src: Box) -> bool:
         """Take the approach (not yet blocked) on whose way in the block already lies, at most
         ``ADOPT_OUT_M`` out from its slot (the nearest); whether one was taken."""
         near: tuple[float, Approach] | None = None
-        for approach in self._options():
+        for approach in APPROACHES:
             if approach == self.approach or approach in self.blocked:
                 continue
-            ready, out, _ = self._ready(state, src, approach)
+            ready, out, _ = self.ways.ready(state, src, approach)
             if ready and out < ADOPT_OUT_M and (near is None or out < near[0]):
                 near = (out, approach)
         if near is None:
@@ -465,23 +321,6 @@ class GroupingExpert(PushingExpert):
         self.approach = near[1]
         self.route, self.transport_axis = None, None
         return True
-
-    def _lane_clear(self, state: PlanarState, src: Box, goal: np.ndarray, approach: Approach) -> bool:
-        """Whether the block can travel from where it is to the slot of ``approach`` without
-        sweeping another block."""
-        assert self.task is not None
-        d = goal - src.center
-        length = float(np.linalg.norm(d))
-        if length < 1e-3:
-            return True
-        lane = Box(
-            *(0.5 * (src.center + goal)),
-            math.atan2(d[1], d[0]),
-            0.5 * length,
-            approach.half_extent_across(src) + 0.005,
-        )
-        others = state.boxes(exclude=(self.source, self.task.target_index))
-        return all(float(lane.signed_distance(b.corners()).min()) > 0.0 for b in others)
 
     def alternative_intent(self, state: PlanarState) -> PushIntent | None:
         """Turning: if the preferred side cannot be reached, turn the block from the other one;
@@ -498,7 +337,7 @@ class GroupingExpert(PushingExpert):
         """Follow a route (around the other blocks and the target) to the staging point."""
         p = state.object_poses[self.source, :2]
         if not self.route:
-            self.route = self._route(state, staging) or [staging]
+            self.route = self.ways.route(state, staging) or [staging]
         self.route[-1] = staging  # the target may have moved a little
         while len(self.route) > 1 and np.linalg.norm(self.route[0] - p) < SWITCH_M:
             self.route.pop(0)

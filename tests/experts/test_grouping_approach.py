@@ -1,13 +1,16 @@
 """The grouping expert's choice of way in while it moves the block: an approach whose lane is
-refused at its staging point is given up, and an approach the block already lies on is taken."""
+refused at its staging point is given up, and an approach the block already lies on is taken; a
+block still turned on an end approach is pursued clear of the target's end."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 from tests.experts.grouping_scenes import HALF, grouping_expert
 from upp.sim.experts.approach import GAP_M, STAGING_M, Approach
-from upp.sim.experts.grouping import PRESS_OUT_M
+from upp.sim.experts.grouping import END_CLEAR_M, END_SHIFT_MAX_M, LOOKAHEAD_M, PRESS_OUT_M
 
 SLOT_Y_M = 2 * HALF[1] + GAP_M  # the +y slot's centre beside a target at y = 0 along x
 
@@ -48,3 +51,26 @@ def test_a_block_on_its_own_way_in_keeps_its_approach():
     expert.intent(state)
     assert expert.approach == Approach(1.0) and expert.mode == "press"
     assert "approach_adopted" not in expert.stats.replans
+
+
+def test_a_turned_block_on_an_end_approach_is_pursued_clear_of_the_target_end():
+    # The block comes end-on from beyond the target's +x end, on the line beside its +y side
+    # (12 cm out from the slot). Turned by 7 degrees its leading corner would reach past the
+    # 4 mm gap and catch the target's end: the pursued line moves out (+y) by that reach beyond
+    # the gap plus END_CLEAR_M (at most END_SHIFT_MAX_M, as for a block turned by 20 degrees); an
+    # aligned block pursues the line itself.
+    out_m = 0.12
+    for yaw_deg in (7.0, -7.0, 20.0, 0.0):
+        yaw = math.radians(yaw_deg)
+        expert, state = grouping_expert([[0.30, 0.0, 0.0], [0.30 + out_m, SLOT_Y_M, yaw]])
+        expert.approach, expert.mode = Approach(1.0, 1.0), "transport"
+        goal, way_out = expert.ways.slot(state, expert.approach)
+        intent = expert.intent(state)
+        assert expert.mode == "pursue"
+        reach_m = HALF[0] * abs(math.sin(yaw)) - HALF[1] * (1.0 - math.cos(yaw))
+        shift_m = float(np.clip(reach_m - GAP_M + END_CLEAR_M, 0.0, END_SHIFT_MAX_M))
+        out_now = float((state.box(1).center - goal) @ way_out)
+        expected = np.array([-(out_now - max(out_now - LOOKAHEAD_M, 0.5 * PRESS_OUT_M)), shift_m])
+        assert np.allclose(intent.direction, expected / np.linalg.norm(expected), atol=1e-9)
+        assert (shift_m > 0.005) == (yaw_deg != 0.0)
+        assert (shift_m == END_SHIFT_MAX_M) == (yaw_deg == 20.0)

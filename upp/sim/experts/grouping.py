@@ -18,7 +18,9 @@ one error at a time, most important first:
    reach (:mod:`upp.sim.experts.reposition`);
 3. *pursue*: once the block is out from the slot and within a funnel around the approach line
    (the line out from the slot along the way in) with nothing in the way, push it towards a
-   point ``LOOKAHEAD_M`` ahead on that line, correcting the yaw on the way;
+   point ``LOOKAHEAD_M`` ahead on that line, correcting the yaw on the way (on an end approach a
+   block still turned pursues a line moved out by the reach of its leading corner, which would
+   otherwise catch the target's end);
 4. *press*: on the line and close, push it into the slot, aimed short by the reach of its leading
    corner while still turned; flush contact with the target's side finishes the alignment.
 
@@ -40,7 +42,7 @@ import math
 
 import numpy as np
 
-from upp.sim.experts.approach import APPROACHES, EDGE_MARGIN_M, Approach, WayIns
+from upp.sim.experts.approach import APPROACHES, EDGE_MARGIN_M, GAP_M, Approach, WayIns
 from upp.sim.experts.base import PushingExpert
 from upp.sim.experts.config import PushIntent
 from upp.sim.experts.contact import Contact, max_offset
@@ -55,6 +57,13 @@ SLOT_SHIFT_M = 0.008
 """Half range of the random shift of the slot along the target's long axis."""
 LOOKAHEAD_M = 0.05
 """How far ahead on the approach line the pursued point runs."""
+END_CLEAR_M = 0.002
+"""On an end approach, a block still turned from the target is pursued along a line moved out
+from the target's side by as much as its leading corner reaches past ``GAP_M``, plus this: on the
+line itself, the corner caught the target's end and shoved the target ahead of it."""
+END_SHIFT_MAX_M = 0.006
+"""... by this much at most (a block turned further, shifted that much more, was steered off the
+narrow funnel of its way in; such a turn is corrected against the target's side)."""
 TURN_RAD = (math.radians(30.0), math.radians(10.0))
 """(enter, leave) bounds of the yaw error that start and end a turn (pushing a long side with a
 lever arm, the block sliding sideways); smaller errors are corrected on the way in."""
@@ -186,7 +195,9 @@ class GroupingExpert(PushingExpert):
                 self.mode = "press"
                 return self._press(src, goal, way_out, out, lateral, turn)
             self.mode = "pursue"
-            return self._pursue(src, goal, way_out, out, lateral, turn)
+            shift = self._corner_clearance(tgt, src, turn)
+            lateral -= float(shift @ perp(way_out))
+            return self._pursue(src, goal + shift, way_out, out, lateral, turn)
         if self.mode == "reposition":
             step = self._repositioning(src, turn)
             if step is not None:
@@ -298,12 +309,23 @@ class GroupingExpert(PushingExpert):
         self, src: Box, goal: np.ndarray, way_out: np.ndarray, out: float, lateral: float, turn: float
     ) -> PushIntent:
         """Push the block towards a point ``LOOKAHEAD_M`` ahead on the approach line (out from
-        the slot along the way in), turning it to the target's yaw (mod pi) on the way."""
+        ``goal`` along the way in), turning it to the target's yaw (mod pi) on the way."""
         aim = goal + way_out * max(out - LOOKAHEAD_M, PRESS_OUT_M * 0.5)
         to = aim - src.center
         direction = unit(to) if np.linalg.norm(to) > 1e-4 else -way_out
         speed = float(np.clip(0.02 + 0.5 * out, 0.03, self.cfg.push_speed_m_s))
         return PushIntent(direction, speed, out + abs(lateral) + 0.05 * abs(turn), turn)
+
+    def _corner_clearance(self, tgt: Box, src: Box, turn: float) -> np.ndarray:
+        """The shift (2,) of an end approach's line out from the target's side that keeps the
+        leading corner of the block, still turned by ``turn``, ``END_CLEAR_M`` clear of the target
+        (see ``END_CLEAR_M``, ``END_SHIFT_MAX_M``); zero for a broadside approach or a block
+        turned little enough."""
+        if not self.approach.end:
+            return np.zeros(2)
+        reach_m = src.half_length_m * abs(math.sin(turn)) - src.half_width_m * (1.0 - math.cos(turn))
+        shift_m = float(np.clip(reach_m - GAP_M + END_CLEAR_M, 0.0, END_SHIFT_MAX_M))
+        return self.approach.side * tgt.axes[1] * shift_m
 
     def _adopt(self, state: PlanarState, src: Box) -> bool:
         """Take the approach (not yet blocked) on whose way in the block already lies, at most

@@ -39,9 +39,11 @@ EE_ROOM_M = 0.01
 """Slack beyond the pusher's radius behind the block at the staging point, inside the workspace."""
 CROWDED_COST_M = 0.3
 """Extra cost of an approach whose way in holds another block."""
-OFF_REACH_COST_M = 0.5
+OFF_REACH_COST_M = 1.0
 """Extra cost of an approach whose staging point is off the reachable workspace (the EE cannot get
-behind the block there): a block brought onto its way in stayed there, no face to push it in."""
+behind the block there): a block brought onto its way in stayed there, no face to push it in. More
+than a crowded or fenced-off one costs, and than most routes' length: at half this, one beat a
+clear way in whose route ran round the target."""
 ROUTE_INSET_M = 0.03
 """The block's route keeps this much further inside the workspace than displacement's."""
 NO_ROUTE_COST_M = 0.5

@@ -14,13 +14,16 @@ from __future__ import annotations
 import argparse
 import concurrent.futures as cf
 import json
-import math
 import multiprocessing as mp
 import os
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from tqdm import tqdm
+
+from upp.eval.metrics import wilson_interval
 
 REPO = Path(__file__).resolve().parent.parent
 PAPER_EPISODES = {"displacement": 200, "grouping": 200, "singulation": 150}
@@ -53,34 +56,25 @@ def _episode(task: str, seed: int) -> dict:
     }
 
 
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95% Wilson score interval of a success rate k / n."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
-
-
 def bench_experts(scenes: int, workers: int, fps: float = 10.0) -> dict:
     jobs = [(task, seed) for task in SCENES for seed in range(scenes)]
     ctx = mp.get_context("spawn")
     t0 = time.perf_counter()
     with cf.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-        results = list(pool.map(_episode, *zip(*jobs, strict=True), chunksize=4))
+        episodes = pool.map(_episode, *zip(*jobs, strict=True), chunksize=4)
+        results = list(tqdm(episodes, total=len(jobs), desc="expert episodes", unit="ep", file=sys.stderr))
     wall = time.perf_counter() - t0
     out: dict = {}
     for task in SCENES:
         rs = [r for (t, _), r in zip(jobs, results, strict=True) if t == task]
         ok = [r for r in rs if r["success"]]
         k, n = len(ok), len(rs)
-        lo, hi = wilson(k, n)
+        rate = wilson_interval(k, n)
         mean = lambda xs: float(sum(xs) / len(xs)) if xs else float("nan")  # noqa: E731
         out[task] = {
             "scenes": n,
             "success_rate": k / n,
-            "success_ci95": [round(lo, 3), round(hi, 3)],
+            "success_ci95": [round(rate.low, 3), round(rate.high, 3)],
             "mean_length_ticks_successful": mean([r["length"] for r in ok]),
             "mean_length_s_successful": mean([r["length"] / fps for r in ok]),
             "mean_length_ticks_all": mean([r["length"] for r in rs]),

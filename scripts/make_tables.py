@@ -89,6 +89,14 @@ def _cell(summary: dict[str, Any], row: str) -> str:
     return f"{100 * s['success_rate']:.0f} [{100 * s['ci95_low']:.0f}–{100 * s['ci95_high']:.0f}] (n={s['episodes']})"
 
 
+TASK_COLUMNS = ("method", "variant", "displacement", "grouping", "singulation", "paper D / G / S")
+
+
+def _header(title: str, columns: tuple[str, ...]) -> list[str]:
+    """The title and the header rows of a Markdown table."""
+    return [f"### {title}", "", "| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+
+
 def table1(results: list[dict[str, Any]]) -> str:
     cells: dict[tuple[str, str], dict[str, str]] = defaultdict(dict)
     for r in results:
@@ -103,12 +111,9 @@ def table1(results: list[dict[str, Any]]) -> str:
                 continue
             if task in r["summary"]:
                 cells[(method, variant)][task] = _cell(r["summary"], task)
-    lines = [
-        "### Table I — success % [Wilson 95% CI] (simulation) vs the paper (real robot, 20 trials)",
-        "",
-        "| method | variant | displacement | grouping | singulation | paper D / G / S |",
-        "|---|---|---|---|---|---|",
-    ]
+    lines = _header(
+        "Table I — success % [Wilson 95% CI] (simulation) vs the paper (real robot, 20 trials)", TASK_COLUMNS
+    )
     for (method, variant), row in sorted(cells.items()):
         lines.append(_task_row(method, variant, [row.get(t, "—") for t in TASKS], PAPER_TABLE1[method]))
     return "\n".join(lines) + "\n"
@@ -126,12 +131,10 @@ def _task_row(method: str, variant: str, cells: list[str], paper: dict[str, int]
 
 
 def table2(results: list[dict[str, Any]]) -> str:
-    lines = [
-        "### Table II — cluttered scenes, success % [95% CI] vs the paper (10 trials)",
-        "",
-        "| setting | method | variant | sim | paper |",
-        "|---|---|---|---|---|",
-    ]
+    lines = _header(
+        "Table II — cluttered scenes, success % [95% CI] vs the paper (10 trials)",
+        ("setting", "method", "variant", "sim", "paper"),
+    )
     for r in sorted(results, key=lambda r: (method_of(r["policy"]) or "", variant_of(r["policy"]))):
         method = method_of(r["policy"])
         if r["suite"] != "table2" or method not in ("Unified Policy (Ours)", "Goal-Image Policy"):
@@ -144,12 +147,9 @@ def table2(results: list[dict[str, Any]]) -> str:
 
 
 def unseen(results: list[dict[str, Any]]) -> str:
-    lines = [
-        "### Unseen objects (115 x 34 x 34 mm) — success % [95% CI] vs the paper (10 trials)",
-        "",
-        "| method | variant | displacement | grouping | singulation | paper D / G / S |",
-        "|---|---|---|---|---|---|",
-    ]
+    lines = _header(
+        "Unseen objects (115 x 34 x 34 mm) — success % [95% CI] vs the paper (10 trials)", TASK_COLUMNS
+    )
     for r in results:
         method = method_of(r["policy"])
         if r["suite"] != "unseen" or method != "Unified Policy (Ours)":

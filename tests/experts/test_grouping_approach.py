@@ -1,16 +1,25 @@
 """The grouping expert's choice of way in while it moves the block: an approach whose lane is
 refused at its staging point is given up, and an approach the block already lies on is taken; a
-block still turned on an end approach is pursued clear of the target's end."""
+block still turned on an end approach is pursued clear of the target's end; a pursued block just
+outside its funnel is kept on its way in for a while."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
+import pytest
 
 from tests.experts.grouping_scenes import HALF, grouping_expert
-from upp.sim.experts.approach import GAP_M, STAGING_M, Approach
-from upp.sim.experts.grouping import END_CLEAR_M, END_SHIFT_MAX_M, LOOKAHEAD_M, PRESS_OUT_M
+from upp.sim.experts.approach import GAP_M, LINE_ALONG_M, LINE_FUNNEL, STAGING_M, Approach
+from upp.sim.experts.grouping import (
+    END_CLEAR_M,
+    END_SHIFT_MAX_M,
+    FUNNEL_KEEP_M,
+    FUNNEL_KEEP_TICKS,
+    LOOKAHEAD_M,
+    PRESS_OUT_M,
+)
 
 SLOT_Y_M = 2 * HALF[1] + GAP_M  # the +y slot's centre beside a target at y = 0 along x
 
@@ -74,3 +83,22 @@ def test_a_turned_block_on_an_end_approach_is_pursued_clear_of_the_target_end():
         assert np.allclose(intent.direction, expected / np.linalg.norm(expected), atol=1e-9)
         assert (shift_m > 0.005) == (yaw_deg != 0.0)
         assert (shift_m == END_SHIFT_MAX_M) == (yaw_deg == 20.0)
+
+
+def test_a_pursued_block_just_outside_the_funnel_is_kept_on_its_way_in_for_a_while():
+    # 10 cm out from the +y slot, 1 cm (give or take the slot's random shift) beyond the funnel.
+    out_m = 0.10
+    lateral_m = LINE_ALONG_M + LINE_FUNNEL * out_m + 0.5 * FUNNEL_KEEP_M
+    for seed in range(3):
+        expert, state = grouping_expert([[0.30, 0.0, 0.0], [0.30 - lateral_m, SLOT_Y_M + out_m, 0.0]], seed)
+        src = state.box(1)
+        expert.approach = Approach(1.0)
+        assert not expert.ways.ready(state, src, Approach(1.0))[0]
+        assert expert.ways.ready(state, src, Approach(1.0), FUNNEL_KEEP_M)[0]
+        expert.mode = "transport"  # (a block not yet pursued is not let in)
+        assert not expert._on_way_in(state, src)[0]
+        expert.mode = "pursue"
+        kept = [expert._on_way_in(state, src)[0] for _ in range(FUNNEL_KEEP_TICKS + 5)]
+        assert kept == [True] * FUNNEL_KEEP_TICKS + [False] * 5
+        with pytest.raises(ValueError, match="slack_m"):
+            expert.ways.ready(state, src, Approach(1.0), -0.01)

@@ -185,17 +185,21 @@ class WayIns:
         others = state.boxes(exclude=(self.source, self.target))
         return any(float(lane.signed_distance(b.corners()).min()) < 0.0 for b in others)
 
-    def ready(self, state: PlanarState, src: Box, approach: Approach) -> tuple[bool, float, float]:
+    def ready(
+        self, state: PlanarState, src: Box, approach: Approach, slack_m: float = 0.0
+    ) -> tuple[bool, float, float]:
         """Whether the block is on the way in of ``approach`` (out from its slot, within the
-        funnel around its line) with its lane clear, and its distances (m) out from the slot and
-        across the line."""
+        funnel around its line, widened by ``slack_m``) with its lane clear, and its distances (m)
+        out from the slot and across the line."""
+        if not math.isfinite(slack_m) or slack_m < 0.0:
+            raise ValueError(f"slack_m must be a finite distance >= 0 m, got {slack_m!r}")
         goal, way_out = self.slot(state, approach)
         rel = src.center - goal
         out, lateral = float(rel @ way_out), float(rel @ perp(way_out))
         along_max, funnel = (
             (LINE_ALONG_END_M, LINE_FUNNEL_END) if approach.end else (LINE_ALONG_M, LINE_FUNNEL)
         )
-        on_line = LINE_OUT_M[0] < out < LINE_OUT_M[1] and abs(lateral) < along_max + funnel * out
+        on_line = LINE_OUT_M[0] < out < LINE_OUT_M[1] and abs(lateral) < along_max + funnel * out + slack_m
         return on_line and self.lane_clear(state, src, goal, approach), out, lateral
 
     def lane_clear(self, state: PlanarState, src: Box, goal: np.ndarray, approach: Approach) -> bool:

@@ -20,7 +20,8 @@ one error at a time, most important first:
    (the line out from the slot along the way in) with nothing in the way, push it towards a
    point ``LOOKAHEAD_M`` ahead on that line, correcting the yaw on the way (on an end approach a
    block still turned pursues a line moved out by the reach of its leading corner, which would
-   otherwise catch the target's end);
+   otherwise catch the target's end); a block pursued out of the funnel's edge is kept on its way
+   in a little longer (at that edge, pursuit and transport took turns and the block stood still);
 4. *press*: on the line and close, push it into the slot, aimed short by the reach of its leading
    corner while still turned; flush contact with the target's side finishes the alignment.
 
@@ -108,6 +109,12 @@ the other way): turned on towards the edge, it left the EE no face to bring it b
 TURN_FLIPS_MAX = 3
 """Switches of one turn to the other side, at most (where the other side proves unreachable,
 :meth:`GroupingExpert.alternative_intent` switches it back)."""
+FUNNEL_KEEP_M = 0.02
+"""A block being pursued (or pressed) stays on its way in until it leaves the funnel by this much
+more: at the funnel's edge, pursuit and transport took turns, each push given up a few ticks in
+as the other's direction turned the face away (the block did not move)."""
+FUNNEL_KEEP_TICKS = 50
+"""... for this many ticks at most (a block kept there that long had found no push to bring it in)."""
 PRESS_SPEED_M_S = 0.04
 PRESS_MIN_M = 0.005
 """A block at (or inside) its aimed distance from the slot is still pressed towards it this much."""
@@ -152,6 +159,7 @@ class GroupingExpert(PushingExpert):
         self.reposition_ticks = 0
         self.repositions = 0
         self.reposition_starts: list[np.ndarray] = []  # block centres (2,) where they began
+        self.funnel_kept = 0  # ticks the block was kept on its way in by FUNNEL_KEEP_M
 
     def _reconsider(self, state: PlanarState, force: bool = False) -> None:
         """When the chosen approach has become crowded (the target or a neighbour moved), take
@@ -185,7 +193,7 @@ class GroupingExpert(PushingExpert):
                 self.stats.count("turn_flipped")
                 self.turn_sign, self.turn_flips = -self.turn_sign, self.turn_flips + 1
             return PushIntent(self.turn_sign * src.axes[1], TURN_SPEED_M_S, 0.05 * abs(turn), turn, True)
-        ready, out, lateral = self.ways.ready(state, src, self.approach)
+        ready, out, lateral = self._on_way_in(state, src)
         if not ready and self._adopt(state, src):
             goal, way_out = self.ways.slot(state, self.approach)
             ready, out, lateral = self.ways.ready(state, src, self.approach)
@@ -216,6 +224,19 @@ class GroupingExpert(PushingExpert):
         route_intent = self._transport(state, staging)
         intent = self._along_axis(state, src, route_intent, turn)
         return self._free_axis_face(state, src, route_intent.direction, turn) or intent
+
+    def _on_way_in(self, state: PlanarState, src: Box) -> tuple[bool, float, float]:
+        """:meth:`WayIns.ready` of the chosen approach, a block being pursued kept on it within
+        ``FUNNEL_KEEP_M`` more of the funnel for ``FUNNEL_KEEP_TICKS`` ticks at most."""
+        ready = self.ways.ready(state, src, self.approach)
+        if ready[0] or self.mode not in ("pursue", "press"):
+            self.funnel_kept = 0
+            return ready
+        kept = self.ways.ready(state, src, self.approach, FUNNEL_KEEP_M)
+        if not kept[0] or self.funnel_kept >= FUNNEL_KEEP_TICKS:
+            return ready
+        self.funnel_kept += 1
+        return kept
 
     def _free_axis_face(
         self, state: PlanarState, src: Box, route_dir: np.ndarray, turn: float

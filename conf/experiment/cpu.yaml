@@ -1,5 +1,5 @@
 # @package _global_
-# run with: upp-train experiment=cpu data.root=outputs/datasets/small
+# run with: upp-train experiment=cpu data.root=outputs/datasets/small  (add 'data.extra_roots=[...]' for takeover rounds)
 # The CPU preset: object poses as one flat token per step with their offsets from the EE and from the
 # back-projected prompt points (upp.models.object_encoder) + prompt, chunk-relative actions, a
 # 4 x 128 DiT, at 96 x 128 images for the rollout videos. See README "Measured here" for the measurements behind it.
@@ -48,9 +48,10 @@ optim:
   scheduler:
     warmup_steps: 200
 trainer:
-  # 18k steps: ~35 min at ~550 samples/s on one core. Measured on the paper-size data: 28 / 12 / 34
-  # on Table I against 10 / 0 / 28 at 6k (README). The quickstart trains 6k (its 30 min budget).
-  max_steps: 18000
+  # 36k steps: ~70 min at ~550 samples/s on one core (the issue's "about an hour"). Measured on Table I
+  # (README): 550 demos 10 / 0 / 28 at 6k, 28 / 12 / 34 at 18k; 550 + 2 x 300 takeover demos
+  # 36 / 20 / 62 at 18k, 46 / 50 / 64 at 36k. The quickstart trains 6k (its 30 min budget).
+  max_steps: 36000
   log_every_n_steps: 25
   num_sanity_val_steps: 0
 callbacks:

@@ -31,6 +31,34 @@ def test_export_matches_the_eager_policy(tiny_checkpoint: Path, tmp_path: Path):
     assert chunk.shape == (3, policy.horizon, keys.ACTION_DIM) and torch.isfinite(chunk).all()
 
 
+@pytest.mark.parametrize("encoder", ["objects_flat", "lowdim"])
+def test_example_batch_of_a_low_dim_policy_exports(encoder: str):
+    # The cpu preset's encoder reads object poses in robot units (no normalizer): upp-export's
+    # example inputs must still be valid poses inside its workspace, with empty slots all zero.
+    from tests.models.tiny import tiny_policy
+    from upp.export import check_parity, export_policy
+
+    policy = tiny_policy(encoder=encoder, action_frame="relative", cfg_scale=5.0)
+    batch = example_batch(policy, batch_size=2, seed=3)
+    poses = batch[keys.ENV_STATE].reshape(2, policy.n_obs_steps, keys.MAX_OBJECTS, 4)
+    assert torch.isfinite(poses).all()
+    if encoder == "objects_flat":
+        present = poses[..., 3]
+        assert (present[..., : keys.MAX_OBJECTS // 2] == 1).all() and (
+            present[..., keys.MAX_OBJECTS // 2 :] == 0
+        ).all()
+        assert (poses[..., keys.MAX_OBJECTS // 2 :, :] == 0).all()
+        lo, hi = (
+            policy.encoder.ws_mid - policy.encoder.ws_half,
+            policy.encoder.ws_mid + policy.encoder.ws_half,
+        )
+        xy = poses[..., : keys.MAX_OBJECTS // 2, :2]
+        assert ((xy >= lo) & (xy <= hi)).all() and (poses[..., 2].abs() <= torch.pi).all()
+    noise = torch.randn(2, policy.horizon, keys.ACTION_DIM)
+    exported = export_policy(policy, batch, noise)
+    assert check_parity(policy, exported, example_batch(policy, 3, seed=4), torch.randn(3, 16, 7)) <= 1e-5
+
+
 def test_upp_eval_runs_an_exported_file(tiny_checkpoint: Path, tmp_path: Path):
     out = tmp_path / "policy.pt"
     export_from_config(

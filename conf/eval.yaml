@@ -29,4 +29,7 @@ n_action_steps: null
 videos_per_setting: 1
 # Offset into the evaluation seed stream (eval seeds never coincide with training scenes).
 seed_offset: 0
+# Seed of the policy's sampling noise (torch), set after loading: a checkpoint and its exported
+# file evaluate to the same episodes; another value gives another draw of the same policy.
+noise_seed: 0
 output_dir: ${paths.output_dir}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -84,6 +85,37 @@ def test_upp_eval_runs_an_exported_file(tiny_checkpoint: Path, tmp_path: Path):
     assert (tmp_path / "eval" / "eval_smoke.json").is_file() and (
         tmp_path / "eval" / "eval_smoke.md"
     ).is_file()
+
+
+def _smoke_eval(path: Path, out: Path, *extra: str) -> list[dict]:
+    overrides = [
+        f"checkpoint={path}",
+        "eval/suite@suite=smoke",
+        "suite.episodes_per_setting=1",
+        "n_envs=1",
+        "env.time_limit_s=1.0",
+        "videos_per_setting=0",
+        *extra,
+    ]
+    return evaluate(compose_config("eval", overrides, output_dir=out))["episodes"]
+
+
+def test_checkpoint_and_exported_file_evaluate_to_the_same_episodes(tiny_checkpoint: Path, tmp_path: Path):
+    # The same noise seed after loading: the same sampler noise, so (with parity) the same rollouts,
+    # although building the eager policy consumed random numbers that loading the file does not.
+    out = tmp_path / "policy.pt"
+    export_from_config(
+        compose_config("export", [f"checkpoint={tiny_checkpoint}", f"output={out}"], output_dir=tmp_path)
+    )
+    eager = _smoke_eval(tiny_checkpoint, tmp_path / "a", "noise_seed=3")
+    exported = _smoke_eval(out, tmp_path / "b", "noise_seed=3")
+    assert [r["length"] for r in eager] == [r["length"] for r in exported]
+    for a, b in zip(eager, exported, strict=True):
+        assert a["errors"].keys() == b["errors"].keys()
+        for k in a["errors"]:
+            assert a["errors"][k] == pytest.approx(b["errors"][k], abs=1e-4)
+    saved = json.loads((tmp_path / "b" / "eval_smoke.json").read_text())
+    assert saved["noise_seed"] == 3
 
 
 def test_eval_overrides_t_exec_for_both_file_kinds(tiny_checkpoint: Path, tmp_path: Path):

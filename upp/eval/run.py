@@ -204,6 +204,11 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         cfg.num_inference_steps,
         cfg.get("n_action_steps"),
     )
+    # The sampler's noise comes from torch's global generator; seeding it here, after loading
+    # (building a policy from a checkpoint draws its random init first, loading a TorchScript file
+    # does not), makes a checkpoint and its exported file draw the same noise: the same episodes.
+    noise_seed = int(cfg.get("noise_seed", 0))
+    torch.manual_seed(noise_seed)
     env_config = env_config_for(cfg.env, policy.image_hw)
     episodes = suite_episodes(cfg.suite, cfg.prompt_kind, cfg.videos_per_setting, cfg.seed_offset)
     out = Path(cfg.output_dir)
@@ -214,6 +219,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         "suite": cfg.suite.name,
         "checkpoint": str(cfg.checkpoint),
         "prompt_kind": cfg.prompt_kind,
+        "noise_seed": noise_seed,
         "policy": policy.describe,
         "summary": summary,
         "episodes": records,

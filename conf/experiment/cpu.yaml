@@ -50,7 +50,8 @@ optim:
 trainer:
   # 36k steps: ~70 min at ~550 samples/s on one core (the issue's "about an hour"). Measured on Table I
   # (README): 550 demos 10 / 0 / 28 at 6k, 28 / 12 / 34 at 18k; 550 + 2 x 300 takeover demos
-  # 36 / 20 / 62 at 18k, 46 / 50 / 64 at 36k. The quickstart trains 6k (its 30 min budget).
+  # 36 / 20 / 62 at 18k; over 100 episodes (noise_seed=0) 31 / 17 / 55 at 18k and 48 / 31 / 71 at 36k.
+  # The quickstart trains 6k (its 30 min budget).
   max_steps: 36000
   log_every_n_steps: 25
   num_sanity_val_steps: 0

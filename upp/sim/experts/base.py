@@ -13,7 +13,8 @@ a careful operator would:
               (its face square to the direction, so it travels along it) or by the turn the
               skill asks for;
 ``retreat``   back off and re-plan when the face no longer suits the intent, the contact was
-              lost, the pads came close to another block, or progress stalled or reversed.
+              lost, the pads came close to another block, progress stalled or reversed, or
+              (where the skill asks for it) the push shoves another block off the workspace.
 
 When no contact suits the intent (a neighbour presses on the face, the workspace edge leaves no
 room behind the block), the skill may offer an alternative, and otherwise the block is pushed a
@@ -57,6 +58,12 @@ RECOVERY_COS = 0.3
 """A push that drives a block in the edge band outwards stops while, ``EDGE_LOOKAHEAD_M`` further
 on, the EE could still reach a face that pushes the block back towards the centre (a component
 above ``RECOVERY_COS``): past that point no contact can bring it back."""
+SHOVE_M = 0.01
+SHOVE_EDGE_M = 0.04
+"""A push that has moved another block ``SHOVE_M`` since it began and brought it within
+``SHOVE_EDGE_M`` of the workspace edge (or past it), nearer to it than it was, is broken off and
+re-planned: pushed on, the prompted block shoved the target off the reachable table, and the
+episode was lost (grouping scenes 70 and 120 of 200)."""
 
 
 @dataclass
@@ -89,6 +96,10 @@ class PushingExpert(ABC):
     guards_edges: bool = True
     """Whether pushes stop short of trapping the block at the workspace edge (see
     ``EDGE_LOOKAHEAD_M``); off for a skill whose goals may lie that close to the edge."""
+    guards_shoving: bool = False
+    """Whether a push that shoves another block off the workspace is broken off (see
+    ``SHOVE_M``); on for grouping, whose target must stay in reach. (Displacement and
+    singulation were measured without it; singulation pushes through its cluster by design.)"""
 
     def __init__(
         self,
@@ -150,6 +161,7 @@ class PushingExpert(ABC):
         self.stats = ExpertStats()
         self._best_progress = math.inf
         self._ticks_since_progress = 0
+        self._push_start_xy = state.object_poses[:, :2].copy()  # (N, 2) when the push began
         self.on_reset(state)
 
     @property
@@ -230,6 +242,23 @@ class PushingExpert(ABC):
             return False
         ahead = box.center + push * EDGE_LOOKAHEAD_M
         return not self._recoverable(box.moved(ahead[0], ahead[1], box.theta))
+
+    def _shoving_off(self, state: PlanarState) -> bool:
+        """Whether the push under way is shoving another block off the workspace: moved by
+        ``SHOVE_M``, now within ``SHOVE_EDGE_M`` of an edge (or past it) and nearer to it than
+        when the push began (see ``SHOVE_M``)."""
+        ws = self.workspace
+
+        def edge_m(xy: np.ndarray) -> float:  # distance inside the nearest edge (< 0: past it)
+            return float(min(xy[0] - ws.x_min, ws.x_max - xy[0], xy[1] - ws.y_min, ws.y_max - xy[1]))
+
+        for i in range(state.n_objects):
+            xy, start = state.object_poses[i, :2], self._push_start_xy[i]
+            if i == self.source or float(np.linalg.norm(xy - start)) <= SHOVE_M:
+                continue
+            if edge_m(xy) < SHOVE_EDGE_M and edge_m(xy) < edge_m(start) - 0.5 * SHOVE_M:
+                return True
+        return False
 
     def _pre_contact(self, box: Box, contact: Contact) -> tuple[np.ndarray, float] | None:
         """EE pose before moving onto ``contact``: ``standoff_m`` back from the face, or closer
@@ -342,6 +371,7 @@ class PushingExpert(ABC):
             wps.pop(0)
         if len(wps) == 1 and np.linalg.norm(self.tracker.xy - wps[0]) < 0.008:
             self.phase = "push"
+            self._push_start_xy = state.object_poses[:, :2].copy()
             self._best_progress = math.inf
             self._ticks_since_progress = 0
             return None
@@ -516,6 +546,9 @@ class PushingExpert(ABC):
         if intent.sides_only and self.plan.sides_only and face in END_FACES:
             # (a plan for the skill's alternative intent may push an end)
             self._start_retreat(state, "needs_side")
+            return None
+        if self.guards_shoving and self._shoving_off(state):
+            self._start_retreat(state, "shoving_off")
             return None
         if self.plan.edge_guarded and self._traps(box, -face_normal(box, face)):
             self._start_retreat(state, "at_edge")

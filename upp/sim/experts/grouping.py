@@ -124,6 +124,7 @@ class GroupingExpert(PushingExpert):
     """Bring the source block beside the target block with the same yaw (mod pi)."""
 
     task_name = "grouping"
+    guards_shoving = True
 
     def on_reset(self, state: PlanarState) -> None:
         assert self.task is not None and self.task.target_index is not None

@@ -63,7 +63,7 @@ SHOVE_EDGE_M = 0.04
 """A push that has moved another block ``SHOVE_M`` since it began and brought it within
 ``SHOVE_EDGE_M`` of the workspace edge (or past it), nearer to it than it was, is broken off and
 re-planned: pushed on, the prompted block shoved the target off the reachable table, and the
-episode was lost (grouping scenes 70 and 120 of 200)."""
+episode was lost (grouping scene 70 of 200)."""
 
 
 @dataclass

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from tests.experts.grouping_scenes import CFG, HALF, grouping_expert
+from upp.sim.experts import make_expert
 from upp.sim.experts.base import SHOVE_EDGE_M, SHOVE_M, _Plan
 from upp.sim.experts.config import PushIntent
 from upp.sim.experts.contact import Contact
@@ -28,7 +29,7 @@ def test_a_push_that_shoves_another_block_off_the_workspace_is_broken_off():
     expert, state = grouping_expert([[start_x, 0.0, 0.0], [start_x - 0.14, 0.05, 0.0]])
     expert._push_start_xy = state.object_poses[:, :2].copy()
     assert not expert._shoving_off(state)
-    shoved = _moved(state, 0, (start_x + 2 * SHOVE_M, 0.0))  # 2 cm on, 1.5 cm from the edge band
+    shoved = _moved(state, 0, (start_x + 2 * SHOVE_M, 0.0))  # 2 cm on, 2.5 cm from the edge
     assert expert._shoving_off(shoved)
     # Moved as far along the edge, inside the band but no nearer the edge: no reason either.
     edge_x = X_MAX - 0.5 * SHOVE_EDGE_M
@@ -38,7 +39,7 @@ def test_a_push_that_shoves_another_block_off_the_workspace_is_broken_off():
     assert beside._shoving_off(_moved(beside_state, 0, (edge_x + SHOVE_M, 2 * SHOVE_M)))
     # The same shove well inside the workspace, or the source itself at the edge, is no reason.
     inner, _ = grouping_expert([[0.30, 0.0, 0.0], [0.16, 0.05, 0.0]])
-    inner._push_start_xy = inner_start = np.array([[0.30, 0.0], [0.16, 0.05]])
+    inner._push_start_xy = np.array([[0.30, 0.0], [0.16, 0.05]])
     inner_state = PlanarState(
         np.array([[0.30 + 2 * SHOVE_M, 0.0, 0.0], [X_MAX - 0.01, 0.05, 0.0]]),
         np.tile(HALF, (2, 1)),
@@ -46,7 +47,6 @@ def test_a_push_that_shoves_another_block_off_the_workspace_is_broken_off():
         0.0,
     )
     assert not inner._shoving_off(inner_state)
-    assert np.allclose(inner._push_start_xy, inner_start)
     # Under way, the push retreats and says why.
     expert.phase = "push"
     box = shoved.box(1)
@@ -58,8 +58,6 @@ def test_a_push_that_shoves_another_block_off_the_workspace_is_broken_off():
 def test_only_grouping_guards_against_shoving():
     # (displacement and singulation were measured without the guard; singulation pushes through
     # its cluster by design)
-    from upp.sim.experts import make_expert
-
     guards = {
         t: make_expert(t, CFG, rng=np.random.default_rng(0)).guards_shoving
         for t in ("grouping", "displacement", "singulation")

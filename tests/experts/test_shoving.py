@@ -18,9 +18,7 @@ X_MAX = CFG.workspace_x_m[1]
 
 
 def _moved(state: PlanarState, index: int, xy: tuple[float, float]) -> PlanarState:
-    poses = state.object_poses.copy()
-    poses[index, :2] = xy
-    return PlanarState(poses, state.half_extents, state.ee_xy_m, state.ee_yaw_rad)
+    return state.with_pose(index, *xy, state.object_poses[index, 2])
 
 
 def test_a_push_that_shoves_another_block_off_the_workspace_is_broken_off():

@@ -15,7 +15,9 @@ one error at a time, most important first:
    (kept with hysteresis, never one that sweeps it into another block) and zig-zags along a route
    off its axes; where the EE cannot reach the face that pushes it along that axis (near the
    workspace edge), a short *reposition* push on a reachable face first brings that face within
-   reach (:mod:`upp.sim.experts.reposition`);
+   reach (:mod:`upp.sim.experts.reposition`); where no such push exists (the block's end at the
+   edge, its long axis towards it), a *detour*: the block is turned with its long side to the
+   edge, transported so, and turned back once both its ends are within reach;
 3. *pursue*: once the block is out from the slot and within a funnel around the approach line
    (the line out from the slot along the way in) with nothing in the way, push it towards a
    point ``LOOKAHEAD_M`` ahead on that line, correcting the yaw on the way (on an end approach a
@@ -46,10 +48,10 @@ import numpy as np
 from upp.sim.experts.approach import APPROACHES, EDGE_MARGIN_M, GAP_M, Approach, WayIns
 from upp.sim.experts.base import PushingExpert
 from upp.sim.experts.config import PushIntent
-from upp.sim.experts.contact import Contact, max_offset
+from upp.sim.experts.contact import Contact, ee_pose_at, face_normal, max_offset
 from upp.sim.experts.geometry import Box, angle_diff_mod_pi, box_gap, perp, unit
 from upp.sim.experts.planner import path_length
-from upp.sim.experts.reposition import Reposition, plan_reposition, pushing_face
+from upp.sim.experts.reposition import Reposition, detour_yaw, plan_reposition, pushing_face
 from upp.sim.experts.state import PlanarState
 
 SIDE_TIE_M = 0.03
@@ -102,6 +104,13 @@ REPOSITION_AGAIN_M = 0.04
 the block back there, and the two went on undoing each other."""
 REPOSITION_TICKS = 60
 """A repositioning push that has not finished in this many ticks is given up."""
+DETOUR_MAX = 2
+DETOUR_TICKS = 250
+"""Detours (see :meth:`GroupingExpert._start_detour`) per episode, at most, and ticks each may
+last before the block is turned back where it is."""
+DETOUR_ROOM_M = 0.01
+"""A detour ends once the EE, this much beyond the standoff, reaches both ends of the block
+turned back to the target's yaw."""
 TURN_EDGE_LOOK_M = 0.03
 """A block being turned whose sideways slide would bring its centre within ``EDGE_MARGIN_M`` of
 the workspace edge in this much more travel is turned from its other long side instead (sliding
@@ -161,6 +170,8 @@ class GroupingExpert(PushingExpert):
         self.repositions = 0
         self.reposition_starts: list[np.ndarray] = []  # block centres (2,) where they began
         self.funnel_kept = 0  # ticks the block was kept on its way in by FUNNEL_KEEP_M
+        self.detour: float | None = None  # the yaw the block is held at on a detour
+        self.detours, self.detour_ticks = 0, 0
 
     def _reconsider(self, state: PlanarState, force: bool = False) -> None:
         """When the chosen approach has become crowded (the target or a neighbour moved), take
@@ -185,7 +196,7 @@ class GroupingExpert(PushingExpert):
         tgt, src = state.box(self.task.target_index), state.box(self.source)
         goal, way_out = self.ways.slot(state, self.approach)
         staging = goal + way_out * self.approach.staging_m
-        turn = angle_diff_mod_pi(tgt.theta, src.theta)
+        turn = angle_diff_mod_pi(self._reference_yaw(src, tgt.theta), src.theta)
         if abs(turn) > TURN_RAD[0] or (self.mode == "turn" and abs(turn) > TURN_RAD[1]):
             if self.mode != "turn":
                 self.mode, self.turn_flips = "turn", 0
@@ -194,8 +205,8 @@ class GroupingExpert(PushingExpert):
                 self.stats.count("turn_flipped")
                 self.turn_sign, self.turn_flips = -self.turn_sign, self.turn_flips + 1
             return PushIntent(self.turn_sign * src.axes[1], TURN_SPEED_M_S, 0.05 * abs(turn), turn, True)
-        ready, out, lateral = self._on_way_in(state, src)
-        if not ready and self._adopt(state, src):
+        ready, out, lateral = self._on_way_in(state, src) if self.detour is None else (False, 0.0, 0.0)
+        if not ready and self.detour is None and self._adopt(state, src):
             goal, way_out = self.ways.slot(state, self.approach)
             ready, out, lateral = self.ways.ready(state, src, self.approach)
         if ready:
@@ -215,7 +226,7 @@ class GroupingExpert(PushingExpert):
             self.mode, self.route = "transport", None  # (re-)enter: plan a new route
             self.transport_axis = None
             self._reconsider(state)
-        elif np.linalg.norm(src.center - staging) < STAGED_M:
+        elif self.detour is None and np.linalg.norm(src.center - staging) < STAGED_M:
             # At the staging point and its way in still refused: give it up, take another.
             self.stats.count("staging_blocked")
             self.blocked.add(self.approach)
@@ -245,10 +256,8 @@ class GroupingExpert(PushingExpert):
         """When the EE cannot reach the face that pushes the block along its transport axis,
         start a repositioning push that brings it within reach (see
         :mod:`upp.sim.experts.reposition`); None when the face is reachable or no push frees it."""
-        if self.transport_axis is None or self.repositions >= REPOSITION_MAX:
+        if self.transport_axis is None:
             return None
-        if any(np.linalg.norm(src.center - p) < REPOSITION_AGAIN_M for p in self.reposition_starts):
-            return None  # (pushed back there by the transport: it would only go round again)
         others = state.boxes(exclude=(self.source,))
 
         def reachable(box: Box, face: int) -> bool:
@@ -260,14 +269,55 @@ class GroupingExpert(PushingExpert):
 
         if reachable(src, pushing_face(self.transport_axis)):
             return None
-        push = plan_reposition(src, self.transport_axis, reachable, sweep_clear, route_dir)
+        push = None
+        again = any(np.linalg.norm(src.center - p) < REPOSITION_AGAIN_M for p in self.reposition_starts)
+        if self.repositions < REPOSITION_MAX and not again:
+            # (not again where an earlier one began: the transport pushed it back there)
+            push = plan_reposition(src, self.transport_axis, reachable, sweep_clear, route_dir)
         if push is None:
-            return None
+            return self._start_detour(state, src, pushing_face(self.transport_axis))
         self.stats.count("reposition")
         self.repositions += 1
         self.reposition_starts.append(src.center)
         self.mode, self.reposition, self.reposition_ticks = "reposition", (src.center, push), 0
         return self._repositioning(src, turn)
+
+    def _start_detour(self, state: PlanarState, src: Box, face: int) -> PushIntent | None:
+        """Where the block's end ``face`` is beyond the EE's reach at the workspace edge and no
+        repositioning push frees it, turn the block with its long side to that edge (the
+        transport then brings it away broadside, :meth:`_reference_yaw` ends the detour); None
+        (no detour) for a long side, an end out of reach for other reasons, or when
+        ``DETOUR_MAX`` detours were made."""
+        if self.detour is not None or self.detours >= DETOUR_MAX or face not in (0, 2):
+            return None
+        lim = max_offset(src, face, self.footprint)
+        if any(self._pre_contact(src, Contact(face, s)) is not None for s in (0.0, -lim, lim)):
+            return None  # (within reach of the edge: a neighbour is in the way)
+        reach_m = self.footprint.radius_m + self.cfg.standoff_m
+        self.detour = detour_yaw(src, face_normal(src, face), self.workspace, reach_m)
+        self.detours, self.detour_ticks = self.detours + 1, 0
+        self.stats.count("detour")
+        self.mode, self.route, self.transport_axis = "", None, None
+        return self.intent(state)
+
+    def _reference_yaw(self, src: Box, target_yaw: float) -> float:
+        """The yaw the block is brought to: the target's, or on a detour the detour's, until the
+        EE would reach both ends of the block turned back to the target's yaw where it is now
+        (or ``DETOUR_TICKS`` have passed)."""
+        if self.detour is None:
+            return target_yaw
+        self.detour_ticks += 1
+        back = src.moved(src.x, src.y, target_yaw)
+        standoff = self.cfg.standoff_m + DETOUR_ROOM_M
+        in_reach = all(
+            self.workspace.contains(ee_pose_at(back, Contact(face, 0.0), self.footprint, standoff)[0])
+            for face in (0, 2)
+        )
+        if in_reach or self.detour_ticks > DETOUR_TICKS:
+            self.stats.count("detour_done" if in_reach else "detour_timeout")
+            self.detour = None
+            return target_yaw
+        return self.detour
 
     def _face_reachable(self, box: Box, face: int, others: list[Box]) -> bool:
         """Whether the EE can push ``face`` of ``box`` somewhere along it: the pre-contact pose

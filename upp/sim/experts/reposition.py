@@ -10,18 +10,25 @@ reach, then carries on. :func:`plan_reposition` finds such a short push: along a
 block's axes (its yaw held), its sweep clear of the other blocks, the shortest one (then the one
 nearest the wanted direction) after which the wanted face is reachable.
 
-The planner is pure geometry: the expert passes in what the EE can reach and what the block may
-sweep, so it can be tested on built scenes.
+Where the block's long axis points at the edge and it must come away from it along that axis,
+no push along its other axes helps (it only slides along the edge, its end still out of reach).
+An operator then turns the block first, its long side to the edge, brings it away broadside and
+turns it back once its ends are within reach: :func:`detour_yaw` is the yaw of that turn.
+
+The planners are pure geometry: the expert passes in what the EE can reach and what the block may
+sweep, so they can be tested on built scenes.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from upp.sim.experts.geometry import Box
+from upp.sim.experts.planner import Workspace
 
 REPOSITION_STEPS_M = (0.02, 0.035, 0.05, 0.07)
 """Lengths of the repositioning pushes tried, the shortest first."""
@@ -84,3 +91,18 @@ def plan_reposition(
             if all(sweep_clear(b) for b in moved) and reachable(moved[-1], face):
                 return Reposition(k, d, distance, wanted_axis)
     return None
+
+
+def detour_yaw(box: Box, end_normal: np.ndarray, workspace: Workspace, reach_m: float) -> float:
+    """The yaw (rad) that turns ``box`` with its long side to the workspace edge beyond its end
+    whose outward normal is ``end_normal`` (unit (2,)): the edge that the point ``reach_m``
+    beyond that end crosses (x: the block turned along y, yaw pi/2; y: along x, yaw 0); at a
+    corner, or with the point inside, a quarter turn from the block's yaw."""
+    if not math.isfinite(reach_m) or reach_m < 0.0:
+        raise ValueError(f"reach_m must be a finite distance >= 0 m, got {reach_m!r}")
+    p = box.center + np.asarray(end_normal, dtype=float) * (box.half_length_m + reach_m)
+    past_x = not workspace.x_min <= p[0] <= workspace.x_max
+    past_y = not workspace.y_min <= p[1] <= workspace.y_max
+    if past_x != past_y:
+        return 0.5 * math.pi if past_x else 0.0
+    return box.theta + 0.5 * math.pi

@@ -52,6 +52,14 @@ class PlanarState:
         keep = [i for i in range(self.n_objects) if i not in exclude]
         return boxes_from_arrays(self.object_poses[keep], self.half_extents[keep])
 
+    def with_pose(self, i: int, x_m: float, y_m: float, theta_rad: float) -> PlanarState:
+        """This state with block ``i`` moved to ``(x_m, y_m, theta_rad)`` (what-if planning, tests)."""
+        if not 0 <= i < self.n_objects:
+            raise IndexError(f"block index must be in [0, {self.n_objects}), got {i}")
+        poses = self.object_poses.copy()
+        poses[i] = (x_m, y_m, theta_rad)
+        return PlanarState(poses, self.half_extents, self.ee_xy_m, self.ee_yaw_rad)
+
 
 def ee_yaw_from_quat(quat_wxyz: np.ndarray) -> float:
     """Yaw (rad) of a yaw-only quaternion [w, x, y, z] (the EE's planar heading)."""

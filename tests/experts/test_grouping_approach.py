@@ -1,7 +1,8 @@
 """The grouping expert's choice of way in while it moves the block: an approach whose lane is
 refused at its staging point is given up, and an approach the block already lies on is taken; a
-block still turned on an end approach is pursued clear of the target's end; a pursued block just
-outside its funnel is kept on its way in for a while."""
+block still turned on an end approach is pursued clear of the target's end, and not pursued
+while its trailing end is out of reach; a pursued block just outside its funnel is kept on its
+way in for a while."""
 
 from __future__ import annotations
 
@@ -67,11 +68,12 @@ def test_a_turned_block_on_an_end_approach_is_pursued_clear_of_the_target_end():
     # (12 cm out from the slot). Turned by 7 degrees its leading corner would reach past the
     # 4 mm gap and catch the target's end: the pursued line moves out (+y) by that reach beyond
     # the gap plus END_CLEAR_M (at most END_SHIFT_MAX_M, as for a block turned by 20 degrees); an
-    # aligned block pursues the line itself.
+    # aligned block pursues the line itself. (The target towards x_min: the block's trailing
+    # +x end, which pushes it in, must be within the EE's reach.)
     out_m = 0.12
     for yaw_deg in (7.0, -7.0, 20.0, 0.0):
         yaw = math.radians(yaw_deg)
-        expert, state = grouping_expert([[0.30, 0.0, 0.0], [0.30 + out_m, SLOT_Y_M, yaw]])
+        expert, state = grouping_expert([[0.22, 0.0, 0.0], [0.22 + out_m, SLOT_Y_M, yaw]])
         expert.approach, expert.mode = Approach(1.0, 1.0), "transport"
         goal, way_out = expert.ways.slot(state, expert.approach)
         intent = expert.intent(state)
@@ -83,6 +85,28 @@ def test_a_turned_block_on_an_end_approach_is_pursued_clear_of_the_target_end():
         assert np.allclose(intent.direction, expected / np.linalg.norm(expected), atol=1e-9)
         assert (shift_m > 0.005) == (yaw_deg != 0.0)
         assert (shift_m == END_SHIFT_MAX_M) == (yaw_deg == 20.0)
+
+
+@pytest.mark.parametrize("hidden_by", ["edge", "neighbour"])
+def test_an_end_approach_whose_trailing_end_is_out_of_reach_is_not_pursued(hidden_by):
+    # On the end approach's line, its trailing +x end (the only face that pushes it in) beyond
+    # x_max or against a third block: the transport frees that end first (a repositioning push
+    # or a detour), instead of the pursuit pushing it across the line from its long sides.
+    target_x = 0.30 if hidden_by == "edge" else 0.22
+    poses = [[target_x, 0.0, 0.0], [target_x + 0.12, SLOT_Y_M, 0.0]]
+    if hidden_by == "neighbour":
+        poses.append([target_x + 0.12 + HALF[0] + 0.004 + HALF[1], SLOT_Y_M, math.pi / 2])  # across
+    expert, state = grouping_expert(poses)
+    approach = Approach(1.0, 1.0)
+    assert expert.ways.ready(state, state.box(1), approach)[0]  # on the line, its lane clear
+    assert not expert._ready(state, state.box(1), approach)[0]
+    expert.approach, expert.mode = approach, "transport"
+    expert.intent(state)
+    assert expert.mode not in ("pursue", "press")
+    # with the third block gone (or the scene moved in), the same block is pursued
+    inner = [[0.22, 0.0, 0.0], [0.34, SLOT_Y_M, 0.0]]
+    expert, state = grouping_expert(inner)
+    assert expert._ready(state, state.box(1), approach)[0]
 
 
 def test_a_pursued_block_just_outside_the_funnel_is_kept_on_its_way_in_for_a_while():

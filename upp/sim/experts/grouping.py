@@ -19,11 +19,12 @@ one error at a time, most important first:
    edge, its long axis towards it), a *detour*: the block is turned with its long side to the
    edge, transported so, and turned back once both its ends are within reach;
 3. *pursue*: once the block is out from the slot and within a funnel around the approach line
-   (the line out from the slot along the way in) with nothing in the way, push it towards a
-   point ``LOOKAHEAD_M`` ahead on that line, correcting the yaw on the way (on an end approach a
-   block still turned pursues a line moved out by the reach of its leading corner, which would
-   otherwise catch the target's end); a block pursued out of the funnel's edge is kept on its way
-   in a little longer (at that edge, pursuit and transport took turns and the block stood still);
+   (the line out from the slot along the way in) with nothing in the way (and, on an end
+   approach, its trailing end within the EE's reach), push it towards a point ``LOOKAHEAD_M``
+   ahead on that line, correcting the yaw on the way (on an end approach a block still turned
+   pursues a line moved out by the reach of its leading corner, which would otherwise catch the
+   target's end); a block pursued out of the funnel's edge is kept on its way in a little longer
+   (at that edge, pursuit and transport took turns and the block stood still);
 4. *press*: on the line and close, push it into the slot, aimed short by the reach of its leading
    corner while still turned; flush contact with the target's side finishes the alignment.
 
@@ -208,7 +209,7 @@ class GroupingExpert(PushingExpert):
         ready, out, lateral = self._on_way_in(state, src) if self.detour is None else (False, 0.0, 0.0)
         if not ready and self.detour is None and self._adopt(state, src):
             goal, way_out = self.ways.slot(state, self.approach)
-            ready, out, lateral = self.ways.ready(state, src, self.approach)
+            ready, out, lateral = self._ready(state, src, self.approach)
         if ready:
             self.route = None
             if out < PRESS_OUT_M and abs(lateral) < PRESS_ALONG_M:
@@ -240,15 +241,30 @@ class GroupingExpert(PushingExpert):
     def _on_way_in(self, state: PlanarState, src: Box) -> tuple[bool, float, float]:
         """:meth:`WayIns.ready` of the chosen approach, a block being pursued kept on it within
         ``FUNNEL_KEEP_M`` more of the funnel for ``FUNNEL_KEEP_TICKS`` ticks at most."""
-        ready = self.ways.ready(state, src, self.approach)
+        ready = self._ready(state, src, self.approach)
         if ready[0] or self.mode not in ("pursue", "press"):
             self.funnel_kept = 0
             return ready
-        kept = self.ways.ready(state, src, self.approach, FUNNEL_KEEP_M)
+        kept = self._ready(state, src, self.approach, FUNNEL_KEEP_M)
         if not kept[0] or self.funnel_kept >= FUNNEL_KEEP_TICKS:
             return ready
         self.funnel_kept += 1
         return kept
+
+    def _ready(
+        self, state: PlanarState, src: Box, approach: Approach, slack_m: float = 0.0
+    ) -> tuple[bool, float, float]:
+        """:meth:`WayIns.ready`, and on an end approach the EE able to reach the block's trailing
+        end, the only face that pushes it along the way in: with that end beyond the workspace
+        edge or hidden by a neighbour, the pursuit pushed the block to and fro across the line
+        from its long sides until the episode ran out; the transport frees the end first (a
+        repositioning push or a detour)."""
+        ready, out, lateral = self.ways.ready(state, src, approach, slack_m)
+        if ready and approach.end:
+            way_out = approach.direction(state.box(self.task.target_index))
+            trailing = 0 if float(src.axes[0] @ way_out) > 0 else 2  # (face 0's normal: +long axis)
+            ready = self._face_reachable(src, trailing, state.boxes(exclude=(self.source,)))
+        return ready, out, lateral
 
     def _free_axis_face(
         self, state: PlanarState, src: Box, route_dir: np.ndarray, turn: float
@@ -406,7 +422,7 @@ class GroupingExpert(PushingExpert):
         for approach in APPROACHES:
             if approach == self.approach or approach in self.blocked:
                 continue
-            ready, out, _ = self.ways.ready(state, src, approach)
+            ready, out, _ = self._ready(state, src, approach)
             if ready and out < ADOPT_OUT_M and (near is None or out < near[0]):
                 near = (out, approach)
         if near is None:

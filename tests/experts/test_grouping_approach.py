@@ -1,7 +1,8 @@
 """The grouping expert's choice of way in while it moves the block: an approach whose lane is
 refused at its staging point is given up, and an approach the block already lies on is taken; a
-block still turned on an end approach is pursued clear of the target's end, and not pursued
-while its trailing end is out of reach; a pursued block just outside its funnel is kept on its
+block still turned on an end approach is pursued clear of the target's end (stepped sideways
+onto its line before its leading end reaches the target's), and not pursued while its trailing
+end is out of reach; a pursued block just outside its funnel is kept on its
 way in for a while."""
 
 from __future__ import annotations
@@ -69,11 +70,12 @@ def test_a_turned_block_on_an_end_approach_is_pursued_clear_of_the_target_end():
     # 4 mm gap and catch the target's end: the pursued line moves out (+y) by that reach beyond
     # the gap plus END_CLEAR_M (at most END_SHIFT_MAX_M, as for a block turned by 20 degrees); an
     # aligned block pursues the line itself. (The target towards x_min: the block's trailing
-    # +x end, which pushes it in, must be within the EE's reach.)
-    out_m = 0.12
+    # +x end, which pushes it in, must be within the EE's reach; 16 cm out, its leading end is
+    # still 4 cm from the target's: no side-step yet.)
+    out_m = 0.16
     for yaw_deg in (7.0, -7.0, 20.0, 0.0):
         yaw = math.radians(yaw_deg)
-        expert, state = grouping_expert([[0.22, 0.0, 0.0], [0.22 + out_m, SLOT_Y_M, yaw]])
+        expert, state = grouping_expert([[0.18, 0.0, 0.0], [0.18 + out_m, SLOT_Y_M, yaw]])
         expert.approach, expert.mode = Approach(1.0, 1.0), "transport"
         goal, way_out = expert.ways.slot(state, expert.approach)
         intent = expert.intent(state)
@@ -126,3 +128,34 @@ def test_a_pursued_block_just_outside_the_funnel_is_kept_on_its_way_in_for_a_whi
         assert kept == [True] * FUNNEL_KEEP_TICKS + [False] * 5
         with pytest.raises(ValueError, match="slack_m"):
             expert.ways.ready(state, src, Approach(1.0), -0.01)
+
+
+def _pursued_end_on(expert, state, lead_gap_m: float, off_m: float):
+    """The intent for the block aligned on the end approach from beyond the +x end of the target
+    (block 0, along x), its leading end ``lead_gap_m`` short of the target's, ``off_m`` off its
+    line towards the target."""
+    approach = Approach(1.0, 1.0)
+    goal, _ = expert.ways.slot(state, approach)
+    x_m = float(state.object_poses[0, 0]) + 2 * HALF[0] + lead_gap_m
+    moved = state.with_pose(1, x_m, float(goal[1]) - off_m, 0.0)
+    expert.approach, expert.mode = approach, "transport"
+    return expert.intent(moved)
+
+
+def test_an_end_on_block_offset_towards_the_target_steps_sideways_before_reaching_its_end():
+    # End approach from beyond the target's +x end, beside its +y side: the block 8 mm off its
+    # line towards the target, its leading end 1 cm short of the target's end, would shove the
+    # target along; it is pushed sideways (+y) onto the line first. On its line, or with its
+    # end still far from the target's, it is pursued along the line.
+    offset_m = 0.008
+    for seed in range(3):
+        expert, state = grouping_expert([[0.19, 0.0, 0.0], [0.3, 0.3, 0.0]], seed)
+        step = _pursued_end_on(expert, state, 0.01, offset_m)
+        assert expert.mode == "pursue" and step.sides_only
+        assert np.allclose(step.direction, [0.0, 1.0])
+        assert step.progress_m == pytest.approx(offset_m)
+        assert expert.stats.replans["side_step"] == 1
+        for lead_gap_m, off_m in ((0.01, 0.0), (0.05, offset_m)):
+            along = _pursued_end_on(expert, state, lead_gap_m, off_m)
+            assert expert.mode == "pursue" and float(along.direction[0]) < -0.9
+        assert expert.stats.replans["side_step"] == 1

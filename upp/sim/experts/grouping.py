@@ -125,6 +125,12 @@ more: at the funnel's edge, pursuit and transport took turns, each push given up
 as the other's direction turned the face away (the block did not move)."""
 FUNNEL_KEEP_TICKS = 50
 """... for this many ticks at most (a block kept there that long had found no push to bring it in)."""
+SIDE_STEP_M = 0.003
+SIDE_STEP_LOOK_M = 0.03
+"""On an end approach, a block offset from its line towards the target by more than
+``SIDE_STEP_M``, its leading end within ``SIDE_STEP_LOOK_M`` of the target's end, is first pushed
+sideways onto the line: pursued on, its end-on push steered too little and its leading end shoved
+the target ahead of it along the line, off the workspace."""
 PRESS_SPEED_M_S = 0.04
 PRESS_MIN_M = 0.005
 """A block at (or inside) its aimed distance from the slot is still pressed towards it this much."""
@@ -173,6 +179,7 @@ class GroupingExpert(PushingExpert):
         self.funnel_kept = 0  # ticks the block was kept on its way in by FUNNEL_KEEP_M
         self.detour: float | None = None  # the yaw the block is held at on a detour
         self.detours, self.detour_ticks = 0, 0
+        self.side_stepping = False
 
     def _reconsider(self, state: PlanarState, force: bool = False) -> None:
         """When the chosen approach has become crowded (the target or a neighbour moved), take
@@ -218,7 +225,8 @@ class GroupingExpert(PushingExpert):
             self.mode = "pursue"
             shift = self._corner_clearance(tgt, src, turn)
             lateral -= float(shift @ perp(way_out))
-            return self._pursue(src, goal + shift, way_out, out, lateral, turn)
+            step = self._side_step(tgt, src, goal + shift, out, turn)
+            return step or self._pursue(src, goal + shift, way_out, out, lateral, turn)
         if self.mode == "reposition":
             step = self._repositioning(src, turn)
             if step is not None:
@@ -258,9 +266,10 @@ class GroupingExpert(PushingExpert):
         end, the only face that pushes it along the way in: with that end beyond the workspace
         edge or hidden by a neighbour, the pursuit pushed the block to and fro across the line
         from its long sides until the episode ran out; the transport frees the end first (a
-        repositioning push or a detour)."""
+        repositioning push or a detour). Not within ``PRESS_OUT_M`` of the slot, where a press on
+        any face (obliquely, the block's corner against the target's side) still brings it in."""
         ready, out, lateral = self.ways.ready(state, src, approach, slack_m)
-        if ready and approach.end:
+        if ready and approach.end and out >= PRESS_OUT_M:
             way_out = approach.direction(state.box(self.task.target_index))
             trailing = 0 if float(src.axes[0] @ way_out) > 0 else 2  # (face 0's normal: +long axis)
             ready = self._face_reachable(src, trailing, state.boxes(exclude=(self.source,)))
@@ -403,6 +412,26 @@ class GroupingExpert(PushingExpert):
         direction = unit(to) if np.linalg.norm(to) > 1e-4 else -way_out
         speed = float(np.clip(0.02 + 0.5 * out, 0.03, self.cfg.push_speed_m_s))
         return PushIntent(direction, speed, out + abs(lateral) + 0.05 * abs(turn), turn)
+
+    def _side_step(
+        self, tgt: Box, src: Box, line_goal: np.ndarray, out: float, turn: float
+    ) -> PushIntent | None:
+        """On an end approach, the push that moves the block sideways, away from the target, onto
+        its line through ``line_goal`` before its leading end reaches the target's end (see
+        ``SIDE_STEP_M``); None when it is on its line (or not about to reach that end)."""
+        stepping, self.side_stepping = self.side_stepping, False
+        if not self.approach.end:
+            return None
+        away = self.approach.side * tgt.axes[1]
+        toward_m = float((line_goal - src.center) @ away)  # the block's offset towards the target
+        target_end_m = tgt.half_length_m - self.approach.end * self.ways.shift_m  # (from the slot)
+        end_gap_m = out - src.half_length_m - target_end_m
+        if toward_m <= SIDE_STEP_M or not -SIDE_STEP_M < end_gap_m < SIDE_STEP_LOOK_M:
+            return None
+        if not stepping:
+            self.stats.count("side_step")
+        self.side_stepping = True
+        return PushIntent(away, PRESS_SPEED_M_S, toward_m, turn, sides_only=True)
 
     def _corner_clearance(self, tgt: Box, src: Box, turn: float) -> np.ndarray:
         """The shift (2,) of an end approach's line out from the target's side that keeps the

@@ -49,7 +49,7 @@ import numpy as np
 from upp.sim.experts.approach import APPROACHES, EDGE_MARGIN_M, GAP_M, Approach, WayIns
 from upp.sim.experts.base import PushingExpert
 from upp.sim.experts.config import PushIntent
-from upp.sim.experts.contact import Contact, ee_pose_at, face_normal, max_offset
+from upp.sim.experts.contact import END_FACES, Contact, ee_pose_at, face_normal, max_offset
 from upp.sim.experts.geometry import Box, angle_diff_mod_pi, box_gap, perp, unit
 from upp.sim.experts.planner import path_length
 from upp.sim.experts.reposition import Reposition, detour_yaw, plan_reposition, pushing_face
@@ -280,7 +280,8 @@ class GroupingExpert(PushingExpert):
     ) -> PushIntent | None:
         """When the EE cannot reach the face that pushes the block along its transport axis,
         start a repositioning push that brings it within reach (see
-        :mod:`upp.sim.experts.reposition`); None when the face is reachable or no push frees it."""
+        :mod:`upp.sim.experts.reposition`), or where none does, a detour (:meth:`_start_detour`);
+        None when the face is reachable or neither applies."""
         if self.transport_axis is None:
             return None
         others = state.boxes(exclude=(self.source,))
@@ -313,7 +314,7 @@ class GroupingExpert(PushingExpert):
         transport then brings it away broadside, :meth:`_reference_yaw` ends the detour); None
         (no detour) for a long side, an end out of reach for other reasons, or when
         ``DETOUR_MAX`` detours were made."""
-        if self.detour is not None or self.detours >= DETOUR_MAX or face not in (0, 2):
+        if self.detour is not None or self.detours >= DETOUR_MAX or face not in END_FACES:
             return None
         lim = max_offset(src, face, self.footprint)
         if any(self._pre_contact(src, Contact(face, s)) is not None for s in (0.0, -lim, lim)):
@@ -328,7 +329,7 @@ class GroupingExpert(PushingExpert):
     def _reference_yaw(self, src: Box, target_yaw: float) -> float:
         """The yaw the block is brought to: the target's, or on a detour the detour's, until the
         EE would reach both ends of the block turned back to the target's yaw where it is now
-        (or ``DETOUR_TICKS`` have passed)."""
+        (or ``DETOUR_TICKS`` have passed). Called once a tick: it counts the detour's ticks."""
         if self.detour is None:
             return target_yaw
         self.detour_ticks += 1
@@ -336,7 +337,7 @@ class GroupingExpert(PushingExpert):
         standoff = self.cfg.standoff_m + DETOUR_ROOM_M
         in_reach = all(
             self.workspace.contains(ee_pose_at(back, Contact(face, 0.0), self.footprint, standoff)[0])
-            for face in (0, 2)
+            for face in END_FACES
         )
         if in_reach or self.detour_ticks > DETOUR_TICKS:
             self.stats.count("detour_done" if in_reach else "detour_timeout")

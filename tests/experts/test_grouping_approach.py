@@ -13,7 +13,14 @@ import numpy as np
 import pytest
 
 from tests.experts.grouping_scenes import HALF, grouping_expert
-from upp.sim.experts.approach import GAP_M, LINE_ALONG_M, LINE_FUNNEL, STAGING_M, Approach
+from upp.sim.experts.approach import (
+    GAP_M,
+    LANE_MARGIN_M,
+    LINE_ALONG_M,
+    LINE_FUNNEL,
+    STAGING_M,
+    Approach,
+)
 from upp.sim.experts.grouping import (
     END_CLEAR_M,
     END_SHIFT_MAX_M,
@@ -22,6 +29,7 @@ from upp.sim.experts.grouping import (
     LOOKAHEAD_M,
     PRESS_OUT_M,
 )
+from upp.sim.experts.state import PlanarState
 
 SLOT_Y_M = 2 * HALF[1] + GAP_M  # the +y slot's centre beside a target at y = 0 along x
 
@@ -159,3 +167,19 @@ def test_an_end_on_block_offset_towards_the_target_steps_sideways_before_reachin
             along = _pursued_end_on(expert, state, lead_gap_m, off_m)
             assert expert.mode == "pursue" and float(along.direction[0]) < -0.9
         assert expert.stats.replans["side_step"] == 1
+
+
+def test_a_pursued_block_keeps_its_lane_within_the_margin():
+    # A third block, end-on, 3 mm beside the strip the block sweeps into the +y slot (within the
+    # lane's 5 mm margin): the way in is refused to a block arriving there, kept for one being
+    # pursued.
+    expert, state = grouping_expert([[0.25, 0.0, 0.0], [0.25, 0.3, 0.0]])
+    goal, _ = expert.ways.slot(state, Approach(1.0))
+    side_x = float(goal[0]) + HALF[0] + 0.003 + HALF[0]
+    state = state.with_pose(1, float(goal[0]), float(goal[1]) + 0.05, 0.0)
+    poses = np.vstack([state.object_poses, [side_x, float(goal[1]) + 0.025, 0.0]])
+    state = PlanarState(poses, np.tile(HALF, (3, 1)), state.ee_xy_m, state.ee_yaw_rad)
+    src = state.box(1)
+    assert not expert.ways.ready(state, src, Approach(1.0))[0]
+    assert expert.ways.ready(state, src, Approach(1.0), LANE_MARGIN_M)[0]
+    assert not expert.ways.crowded(state, Approach(1.0))  # (the strip itself is clear)

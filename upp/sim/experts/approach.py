@@ -54,6 +54,9 @@ LINE_ALONG_M = 0.03
 LINE_FUNNEL = 0.8
 """The block is on the approach line when it is out from the slot (beyond ``LINE_OUT_M[0]``) and
 within ``LINE_ALONG_M + LINE_FUNNEL * out`` of the line, along the target."""
+LANE_MARGIN_M = 0.005
+"""The block's lane to its slot must be clear of other blocks by this much (less by the slack
+that keeps a block being pursued on its way in, see :meth:`WayIns.ready`)."""
 LINE_ALONG_END_M = 0.01
 LINE_FUNNEL_END = 0.3
 """The narrower funnel of an end approach (its line runs 2 cm beside the target's side)."""
@@ -189,8 +192,10 @@ class WayIns:
         self, state: PlanarState, src: Box, approach: Approach, slack_m: float = 0.0
     ) -> tuple[bool, float, float]:
         """Whether the block is on the way in of ``approach`` (out from its slot, within the
-        funnel around its line, widened by ``slack_m``) with its lane clear, and its distances (m)
-        out from the slot and across the line."""
+        funnel around its line, widened by ``slack_m``) with its lane clear (by ``LANE_MARGIN_M``
+        less ``slack_m``), and its distances (m) out from the slot and across the line. The
+        slack keeps a block already being pursued on its way in: at the edge of the lane's margin
+        it otherwise went from pursuit to transport and back, neither bringing it in."""
         if not math.isfinite(slack_m) or slack_m < 0.0:
             raise ValueError(f"slack_m must be a finite distance >= 0 m, got {slack_m!r}")
         goal, way_out = self.slot(state, approach)
@@ -200,11 +205,19 @@ class WayIns:
             (LINE_ALONG_END_M, LINE_FUNNEL_END) if approach.end else (LINE_ALONG_M, LINE_FUNNEL)
         )
         on_line = LINE_OUT_M[0] < out < LINE_OUT_M[1] and abs(lateral) < along_max + funnel * out + slack_m
-        return on_line and self.lane_clear(state, src, goal, approach), out, lateral
+        margin_m = max(LANE_MARGIN_M - slack_m, 0.0)
+        return on_line and self.lane_clear(state, src, goal, approach, margin_m), out, lateral
 
-    def lane_clear(self, state: PlanarState, src: Box, goal: np.ndarray, approach: Approach) -> bool:
+    def lane_clear(
+        self,
+        state: PlanarState,
+        src: Box,
+        goal: np.ndarray,
+        approach: Approach,
+        margin_m: float = LANE_MARGIN_M,
+    ) -> bool:
         """Whether the block can travel from where it is to the slot of ``approach`` without
-        sweeping another block."""
+        sweeping another block (``margin_m`` clear of it)."""
         d = goal - src.center
         length = float(np.linalg.norm(d))
         if length < 1e-3:
@@ -213,7 +226,7 @@ class WayIns:
             *(0.5 * (src.center + goal)),
             math.atan2(d[1], d[0]),
             0.5 * length,
-            approach.half_extent_across(src) + 0.005,
+            approach.half_extent_across(src) + margin_m,
         )
         others = state.boxes(exclude=(self.source, self.target))
         return all(float(lane.signed_distance(b.corners()).min()) > 0.0 for b in others)

@@ -13,5 +13,6 @@ use_ema: true
 # Fixed in the exported graph (null: as trained).
 cfg_scale: null
 num_inference_steps: null
-# Max |eager - exported| allowed on a fresh random batch (of another batch size than traced).
-parity_atol: 1.0e-5
+# Max |eager - exported| allowed on a fresh random batch (of another batch size than traced),
+# relative to the largest |eager| value of the chunk.
+parity_rtol: 1.0e-5

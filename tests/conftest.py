@@ -17,6 +17,30 @@ import torch
 torch.set_num_threads(1)
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
+TESTS_DIR = Path(__file__).resolve().parent
+
+# Float32 oracles (see tests/numeric.py): CI runs these with the CPU capability forced down too.
+NUMERIC_TESTS = (
+    "models/",
+    "objectives/",
+    "eval/test_agent.py",
+    "test_export.py",
+    "test_export_job.py",
+    "test_lit.py",
+    "test_policy.py",
+    "test_policy_learning.py",
+    "test_policy_normalization.py",
+    "test_prompt.py",
+)
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        rel = Path(item.fspath).resolve().relative_to(TESTS_DIR).as_posix()
+        if any(rel == p or (p.endswith("/") and rel.startswith(p)) for p in NUMERIC_TESTS):
+            item.add_marker(pytest.mark.numeric)
+
+
 CONF_DIR = REPO_ROOT / "conf"
 SHARED_DIR = REPO_ROOT.parent / "shared"
 

@@ -1,4 +1,4 @@
-"""TorchScript export of the chunk sampler: eager-vs-exported parity within 1e-5 on fixed inputs."""
+"""TorchScript export of the chunk sampler: eager-vs-exported parity within 1e-5 of the output scale."""
 
 from __future__ import annotations
 
@@ -36,11 +36,10 @@ def test_exported_sampler_matches_eager(
     exported, meta = load_exported(path)
     assert meta["inputs"][keys.STATE]["shape"] == [2, 2, 7] and meta["conditioning"] == conditioning
     assert meta["num_inference_steps"] == policy.num_inference_steps
-    err = check_parity(policy, exported, batch, noise, atol=1e-5)
-    assert err <= 1e-5
+    check_parity(policy, exported, batch, noise, rtol=1e-5)
     # Other inputs and another batch size than the traced ones.
     other, other_noise = synthetic_batch(3, seed=11), torch.randn(3, 16, 7)
-    check_parity(policy, exported, other, other_noise, atol=1e-5)
+    check_parity(policy, exported, other, other_noise, rtol=1e-5)
     # Non-trivial: the output depends on the goal and on the noise.
     eager = policy.eval().predict_chunk(other, other_noise)
     assert not torch.allclose(eager, policy.predict_chunk(other, torch.randn(3, 16, 7)))

@@ -11,6 +11,7 @@ from hydra.utils import instantiate
 
 from tests.hydra_utils import compose_config
 from tests.models.tiny import HEIGHT, WIDTH, single_thread, synthetic_batch, tiny_policy
+from tests.numeric import REL_TOL, assert_close_f32, scale_of
 from upp import keys
 from upp.data.synthetic import SyntheticPushDataset, dataset_stats
 from upp.policy import Policy
@@ -95,9 +96,12 @@ def test_guidance_is_the_documented_combination_in_one_batched_pass(conditioning
         )
 
     cond, null = chunk(batch, 1.0), chunk(null_batch, 1.0)
-    assert not torch.allclose(cond, null, atol=1e-4)  # the goal matters, so the checks below can fail
-    torch.testing.assert_close(chunk(batch, 0.0), null, atol=1e-5, rtol=0)
-    torch.testing.assert_close(chunk(batch, 5.0), 5 * cond - 4 * null, atol=1e-4, rtol=0)
+    # The guided chunk comes from one 2B pass, the references from two B passes: other kernel
+    # paths, so the comparison is relative to the magnitudes combined (tests/numeric.py).
+    assert_close_f32(chunk(batch, 0.0), null)
+    assert_close_f32(chunk(batch, 5.0), 5 * cond - 4 * null, 5 * cond, 4 * null)
+    # The goal matters well beyond that tolerance, so the checks above can fail.
+    assert float((cond - null).abs().max()) > 10 * REL_TOL * scale_of(5 * cond, 4 * null)
 
 
 def test_denoiser_sees_2b_rows_once_per_step_and_the_encoder_once_per_chunk():

@@ -122,9 +122,11 @@ def check_parity(
     exported: torch.jit.ScriptModule,
     batch: Mapping[str, Tensor],
     noise: Tensor,
-    atol: float = 1e-5,
+    rtol: float = 1e-5,
 ) -> float:
-    """Max |eager - exported| over the chunk for the same inputs; raises if it exceeds ``atol``.
+    """Max |eager - exported| over the chunk for the same inputs; raises if it exceeds ``rtol``
+    times the largest |eager| value (float32 kernels differ in the last bits between CPUs, so the
+    bound scales with the output's magnitude).
 
     The eager reference is an eval-mode copy of ``policy`` (the caller's module is not switched).
     """
@@ -134,8 +136,11 @@ def check_parity(
         expected = reference(*example)
         got = exported(*example)
     err = float((expected - got).abs().max())
-    if not err <= atol:
-        raise AssertionError(f"exported sampler differs from eager by {err:.3g} > atol {atol:.1g}")
+    bound = rtol * max(float(expected.abs().max()), 1e-30)
+    if not err <= bound:
+        raise AssertionError(
+            f"exported sampler differs from eager by {err:.3g} > {bound:.3g} (rtol {rtol:.1g} of the output scale)"
+        )
     return err
 
 
@@ -222,7 +227,7 @@ def export_from_config(cfg: Any) -> dict[str, Any]:
     # Parity on other inputs and another batch size than the traced ones.
     check_batch = example_batch(policy, batch_size=2, seed=1)
     check_noise = torch.randn(2, policy.horizon, keys.ACTION_DIM, generator=torch.Generator().manual_seed(1))
-    err = check_parity(policy, exported, check_batch, check_noise, atol=float(cfg.parity_atol))
+    err = check_parity(policy, exported, check_batch, check_noise, rtol=float(cfg.parity_rtol))
     result = {"path": str(out), "parity_max_abs_err": err, **meta}
     print(json.dumps({"exported": str(out), "parity_max_abs_err": err, "inputs": meta["inputs"]}, indent=2))
     return result

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
+from tests.numeric import assert_close_f32
 from upp import keys
 from upp.models.backbones import SmallCNN
 from upp.models.conditioning import GoalImageConditioner, NoConditioner, PromptConditioner
@@ -59,8 +60,9 @@ def test_goal_image_null_is_the_all_zero_image():
     images = torch.randint(0, 255, (3, 3, 32, 48), dtype=torch.uint8)
     zero_feat = enc(torch.zeros(1, 3, 32, 48, dtype=torch.uint8))
     pair = cond.cfg_pair({keys.GOAL_IMAGE: images})
-    torch.testing.assert_close(pair[:3], enc(images))
-    torch.testing.assert_close(pair[3:], zero_feat.expand(3, -1))
+    # One batch of 6 against batches of 3 and 1: other kernel paths, relative tolerance.
+    assert_close_f32(pair[:3], enc(images))
+    assert_close_f32(pair[3:], zero_feat.expand(3, -1))
     forced = cond({keys.GOAL_IMAGE: images}, force_drop=torch.tensor([True, False, True]))
     torch.testing.assert_close(forced[0], zero_feat[0])
     torch.testing.assert_close(forced[1], enc(images[1:2])[0])

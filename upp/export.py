@@ -110,7 +110,12 @@ def export_metadata(policy: Policy, example: Sequence[Tensor]) -> dict[str, Any]
 def load_exported(
     path: str | Path, device: str | torch.device = "cpu"
 ) -> tuple[torch.jit.ScriptModule, dict]:
-    """(module, metadata) of an exported sampler."""
+    """(module, metadata) of an exported sampler.
+
+    An exported ``.pt`` is a program: ``torch.jit.load`` runs the code stored in it, which cannot be
+    sandboxed. Load only files you trust, and check their sha256 (``file_sha256`` in the eval JSON
+    and upp-export's output) against the one published with the model.
+    """
     files = {META_FILE: ""}
     with _quiet_jit():
         module = torch.jit.load(str(path), map_location=device, _extra_files=files)
@@ -205,7 +210,7 @@ def export_from_config(cfg: Any) -> dict[str, Any]:
     The file holds normalization, encoders and the K-step sampler with CFG; its metadata records
     the inputs, K, the guidance scale and where the weights came from.
     """
-    from upp.checkpoint import load_policy
+    from upp.checkpoint import file_sha256, load_policy
     from upp.fileio import atomic_path
 
     policy, _ = load_policy(cfg.checkpoint, use_ema=cfg.use_ema)
@@ -223,6 +228,13 @@ def export_from_config(cfg: Any) -> dict[str, Any]:
     check_batch = example_batch(policy, batch_size=2, seed=1)
     check_noise = torch.randn(2, policy.horizon, keys.ACTION_DIM, generator=torch.Generator().manual_seed(1))
     err = check_parity(policy, exported, check_batch, check_noise, atol=float(cfg.parity_atol))
-    result = {"path": str(out), "parity_max_abs_err": err, **meta}
-    print(json.dumps({"exported": str(out), "parity_max_abs_err": err, "inputs": meta["inputs"]}, indent=2))
+    sha256 = file_sha256(out)
+    result = {"path": str(out), "file_sha256": sha256, "parity_max_abs_err": err, **meta}
+    summary = {
+        "exported": str(out),
+        "file_sha256": sha256,
+        "parity_max_abs_err": err,
+        "inputs": meta["inputs"],
+    }
+    print(json.dumps(summary, indent=2))
     return result

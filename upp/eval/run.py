@@ -78,6 +78,9 @@ def load_for_eval(
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"policy file {str(path)!r} does not exist")
+    from upp.checkpoint import file_sha256
+
+    sha256 = file_sha256(path)  # identifies the file in the eval JSON (check it against the model card)
     if path.suffix == ".ckpt":
         from upp.checkpoint import load_policy
 
@@ -91,6 +94,7 @@ def load_for_eval(
             **policy.describe(),
             "tasks": run_cfg.get("data", {}).get("tasks", "all"),
             "seed": run_cfg.get("seed"),
+            "file_sha256": sha256,
         }
         loaded = LoadedPolicy.from_policy(policy, (shape["image_height"], shape["image_width"]), describe)
         return _with_t_exec(loaded, n_action_steps)
@@ -112,7 +116,7 @@ def load_for_eval(
         n_action_steps=int(meta["n_action_steps"]),
         horizon=int(meta["output"]["shape"][1]),
         image_hw=tuple(int(v) for v in meta["image_shape"]),
-        describe=meta,
+        describe={**meta, "file_sha256": sha256},
         observation_keys=tuple(n for n in names if n not in goal_keys),
         goal_keys=goal_keys,
     )

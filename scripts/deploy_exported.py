@@ -8,6 +8,8 @@ simulated stand-in for the arm, paced at the control rate:
     MUJOCO_GL=egl python scripts/deploy_exported.py policy.pt --setting table1/displacement --seed 0 --realtime
 
 It prints JSON: success, ticks, and the controller's per-tick latency (mean / p99 / max, ms).
+An exported file is a program (``torch.jit.load`` runs its code): load only files you trust, and
+check their sha256 against the one upp-export printed.
 """
 
 from __future__ import annotations

@@ -6,10 +6,13 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 
 from upp import keys
 from upp.data.episode import Episode, push_features
+from upp.data.reader import LeRobotReader
 from upp.data.writer import LeRobotWriter
 from upp.prompt import TASKS, Prompt
 
@@ -77,3 +80,29 @@ def _dataset_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def dataset(tmp_path: Path, _dataset_template: Path) -> Path:
     """A fresh copy (tests may damage it) of a dataset holding :func:`default_episodes`."""
     return Path(shutil.copytree(_dataset_template, tmp_path / "ds"))
+
+
+def set_stored_value(
+    root: Path, key: str, episode: int, frame: int, value: float, component: int = 0
+) -> Path:
+    """Overwrite ``key[component]`` (a fixed-size list column, as both writers store vectors; or a
+    scalar column) of frame ``frame`` of episode ``episode`` in the data parquet that holds it (a
+    damaged copy for tests); returns that file's path relative to ``root``."""
+    for path in LeRobotReader(root).data_files():
+        table = pq.read_table(path)
+        hit = (table.column("episode_index").to_numpy() == episode) & (
+            table.column("frame_index").to_numpy() == frame
+        )
+        if hit.any():
+            break
+    else:
+        raise ValueError(f"{root} has no frame {frame} of episode {episode}")
+    column = table.column(key).combine_chunks()
+    is_list = pa.types.is_fixed_size_list(column.type)
+    values = (column.flatten() if is_list else column).to_numpy(zero_copy_only=False)
+    values = values.reshape(len(column), -1).copy()
+    values[np.flatnonzero(hit)[0], component] = value
+    flat = pa.array(values.ravel(), type=column.type.value_type if is_list else column.type)
+    rows = pa.FixedSizeListArray.from_arrays(flat, type=column.type) if is_list else flat
+    pq.write_table(table.set_column(table.column_names.index(key), key, rows), path)
+    return path.relative_to(root)

@@ -29,7 +29,7 @@ Reading and validation (``upp.data.reader``)
         .stats, .fps, .features, .video_keys, .num_episodes, .num_frames, .episode_tasks(),
         .task_counts(), .read_columns(keys) -> dict[key, (N, D) array],
         .episode_frames(key, episode_index, size_hw=None) -> iterator of (H, W, 3) uint8,
-        .validate(decode=False)  opens every parquet and mp4 and checks counts and timestamps
+        .validate(decode=False)  opens every parquet and mp4 and checks counts, timestamps and values
     DatasetError(path, problem)   ValueError naming the file and the problem
 
 Training (``upp.data.cache``, ``upp.data.windows``, ``upp.data.datamodule``)

@@ -1,9 +1,11 @@
 """``PushDataModule``: a LeRobot v3 dataset on disk -> train/val windows, cached frames, stats.
 
-``setup()`` validates the dataset (metadata, every parquet and mp4 header and timestamp), keeps
-the episodes of the requested skills, splits them by episode (seeded, stratified by skill),
-decodes the cameras once into the frame cache at the training resolution, and computes the
-normalization statistics on the training split. Configured by ``conf/data/lerobot.yaml``.
+``setup()`` validates the dataset (metadata, every parquet and mp4 header and timestamp, and every
+stored value: finite, as wide as info.json declares, so that bad data is refused naming the file,
+episode and frame before the first step), keeps the episodes of the requested skills, splits them
+by episode (seeded, stratified by skill), decodes the cameras once into the frame cache at the
+training resolution, and computes the normalization statistics on the training split. Configured
+by ``conf/data/lerobot.yaml``.
 
 ``extra_roots`` adds more datasets of the same features (e.g. the policy-takeover recovery
 demonstrations of ``upp-collect takeover.checkpoint=...``, DAgger-style): each is validated, filtered

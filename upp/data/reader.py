@@ -2,8 +2,9 @@
 
 :class:`LeRobotReader` parses the metadata (info.json, tasks, every meta/episodes file, stats) and
 checks its internal consistency when opened (cheap); :meth:`LeRobotReader.validate` additionally
-opens every data parquet and mp4 and checks frame counts and timestamps against the metadata. Every
-problem raises :class:`DatasetError` naming the file and what is wrong.
+opens every data parquet and mp4 and checks frame counts and timestamps against the metadata, and
+the stored values against the declared shapes (finite, ``prod(shape)`` a row: ``upp.data.values``).
+Every problem raises :class:`DatasetError` naming the file and what is wrong.
 
 Frames of episode ``e`` of camera ``k`` are read from ``videos/{k}/...`` at the episode's
 ``videos/{k}/from_timestamp + timestamp``, as LeRobot does.
@@ -22,6 +23,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from upp.data import layout, stats
+from upp.data.values import value_problems
 from upp.data.video import VideoError, decode_video, probe_video
 
 _REQUIRED_INFO = ("codebase_version", "fps", "features", "total_episodes", "total_frames", "data_path")
@@ -279,8 +281,9 @@ class LeRobotReader(layout.InfoView):
     # ------------------------------------------------------------------ validation
 
     def validate(self, decode: bool = False) -> None:
-        """Open every data file and video and check them against the metadata; with ``decode``
-        also decode every frame. Raises :class:`DatasetError` on the first problem."""
+        """Open every data file and video and check them against the metadata (frame counts,
+        timestamps, row widths, finite values); with ``decode`` also decode every frame. Raises
+        :class:`DatasetError` on the first file with a problem."""
         if self.stats is None:
             raise DatasetError(self.root / layout.STATS_PATH, "missing meta file")
         self._validate_data()
@@ -334,6 +337,9 @@ class LeRobotReader(layout.InfoView):
                         f"episode {e}: bad timestamps: frame {k} at {ts[order][k]:.6f} s, expected "
                         f"{k / fps:.6f} s (frame_index / fps)",
                     )
+            problem = value_problems(table, self.features)
+            if problem is not None:
+                raise DatasetError(path, problem)
 
     def _validate_videos(self, key: str, decode: bool) -> None:
         eps = self.episodes

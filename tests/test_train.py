@@ -5,10 +5,12 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import pytest
 import torch
 
 from tests.hydra_utils import compose_config
 from upp.checkpoint import load_policy
+from upp.policy import Policy
 from upp.train import train
 
 TINY = ["experiment=tiny", "trainer.enable_progress_bar=false"]
@@ -104,3 +106,41 @@ def test_last_checkpoint_holds_the_final_step_even_mid_epoch(tmp_path: Path):
     assert metrics["global_step"] == 6 and last["global_step"] == 6
     assert Path(metrics["best_checkpoint"]).name.startswith("step_")
     assert sorted(p.name for p in (out / "checkpoints").glob("last*")) == ["last.ckpt"]
+
+
+def _nan_loss_when(monkeypatch, bad) -> None:
+    """Make ``Policy.forward`` return a NaN loss on the calls for which ``bad(policy)`` is true."""
+    forward = Policy.forward
+
+    def nan_forward(self, batch):
+        loss, info = forward(self, batch)
+        return (loss * math.nan, info) if bad(self) else (loss, info)
+
+    monkeypatch.setattr(Policy, "forward", nan_forward)
+
+
+def test_a_nan_train_loss_stops_the_run_without_a_checkpoint_after_it(tmp_path: Path, monkeypatch):
+    """NaN at step 5 (after the step-4 checkpoints): the run raises naming train/loss and the step,
+    and neither a "best" nor a final last.ckpt is written with it."""
+    calls = {"train": 0}
+
+    def at_step_5(policy) -> bool:
+        if not policy.training:
+            return False
+        calls["train"] += 1
+        return calls["train"] == 6
+
+    _nan_loss_when(monkeypatch, at_step_5)
+    with pytest.raises(FloatingPointError, match=r"train/loss is nan at global step 5 \(epoch 1, batch 1\)"):
+        _run(tmp_path, "run", ["trainer.max_steps=8"])
+    ckpts = tmp_path / "run" / "checkpoints"
+    assert sorted(p.name for p in ckpts.iterdir()) == ["last.ckpt", "step_0000004.ckpt"]
+    assert torch.load(ckpts / "last.ckpt", map_location="cpu", weights_only=False)["global_step"] == 4
+
+
+def test_a_nan_val_loss_stops_the_run_before_it_can_be_best(tmp_path: Path, monkeypatch):
+    _nan_loss_when(monkeypatch, lambda policy: not policy.training)  # the EMA copy validates
+    with pytest.raises(FloatingPointError, match=r"val/loss is nan at global step 4 \(epoch 0, batch 0\)"):
+        _run(tmp_path, "run", ["trainer.max_steps=8"])
+    ckpts = tmp_path / "run" / "checkpoints"
+    assert not ckpts.exists() or not list(ckpts.iterdir())

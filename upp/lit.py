@@ -146,6 +146,7 @@ class PolicyModule(L.LightningModule):
     # ------------------------------------------------------------------ steps
     def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
         loss, info = self.policy(batch)
+        self._require_finite("train/loss", loss, batch_idx)
         bs = batch[keys.ACTION].shape[0]
         self.log("train/loss", loss, prog_bar=True, batch_size=bs)
         for name, value in info.items():
@@ -163,8 +164,22 @@ class PolicyModule(L.LightningModule):
         with torch.random.fork_rng(devices=devices):
             torch.manual_seed(self.seed + 7919 * batch_idx)
             loss, _ = self.eval_policy(batch)
+        self._require_finite("val/loss", loss, batch_idx)
         self.log("val/loss", loss, prog_bar=True, batch_size=batch[keys.ACTION].shape[0], sync_dist=True)
         return loss
+
+    def _require_finite(self, metric: str, loss: torch.Tensor, batch_idx: int) -> None:
+        """Stop the run on a NaN or inf loss, before it is logged, stepped on or checkpointed: raised
+        here, it propagates out of ``trainer.fit`` before any checkpoint callback sees the value (a
+        NaN would otherwise be kept as the "best" val/loss) or ``upp.train`` saves ``last.ckpt``."""
+        if bool(torch.isfinite(loss.detach()).all()):  # one device sync per step
+            return
+        raise FloatingPointError(
+            f"{metric} is {loss.detach().float().cpu().tolist()} at global step {self.global_step} "
+            f"(epoch {self.current_epoch}, batch {batch_idx}); expected a finite loss. The run stops "
+            "here, before an optimizer step or a checkpoint uses it: check the data "
+            "(upp-data check PATH), the learning rate and the precision"
+        )
 
     # ------------------------------------------------------------ optimizers
     def configure_optimizers(self) -> dict[str, Any]:

@@ -5,6 +5,7 @@ defaults:
   - _self_
   - paths: default
   - env: default
+  - guard: default
   - eval/suite@suite: table1
   - hydra: default
 

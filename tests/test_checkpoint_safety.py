@@ -20,8 +20,8 @@ from tests.hydra_utils import compose_config
 from upp import keys
 from upp.checkpoint import AtomicCheckpointIO, load_policy
 from upp.data.takeover import PolicyLeadIn, TakeoverConfig
-from upp.eval.run import load_for_eval
 from upp.export import example_batch, export_from_config
+from upp.runtime.loading import load_policy_file
 
 
 @pytest.fixture(autouse=True)
@@ -70,7 +70,7 @@ def _resume(path: Path) -> Any:
 
 LOADERS: dict[str, Callable[[Path], Any]] = {
     "load_policy": load_policy,
-    "load_for_eval": load_for_eval,
+    "load_policy_file": load_policy_file,
     "takeover": lambda p: PolicyLeadIn(TakeoverConfig(str(p)), (48, 64)),
     "upp-export": _export,
     "lightning_io": lambda p: AtomicCheckpointIO().load_checkpoint(p),
@@ -123,7 +123,7 @@ CRAFTED_CONFIGS = {  # id: (where in upp_config.model, entry, the refused path t
 }
 
 
-@pytest.mark.parametrize("loader", [load_policy, load_for_eval], ids=["load_policy", "load_for_eval"])
+@pytest.mark.parametrize("loader", [load_policy, load_policy_file], ids=["load_policy", "load_policy_file"])
 @pytest.mark.parametrize("key, entry, refused", CRAFTED_CONFIGS.values(), ids=CRAFTED_CONFIGS.keys())
 def test_a_config_target_outside_upp_is_refused_unrun(
     loader, key, entry, refused: str, tiny_checkpoint: Path, tmp_path: Path
@@ -152,7 +152,7 @@ def test_a_genuine_checkpoint_loads_as_before(tiny_checkpoint: Path, tmp_path: P
     noise = torch.randn(2, policy.horizon, keys.ACTION_DIM, generator=torch.Generator().manual_seed(0))
     with torch.no_grad():
         torch.testing.assert_close(policy.predict_chunk(batch, noise), original.predict_chunk(batch, noise))
-    loaded = load_for_eval(copy)
+    loaded = load_policy_file(copy)
     assert loaded.describe["file_sha256"] == hashlib.sha256(copy.read_bytes()).hexdigest()
 
 
@@ -174,4 +174,4 @@ def test_export_records_the_sha256_of_the_written_file(tiny_checkpoint: Path, tm
     result = _export(path)
     digest = hashlib.sha256(Path(result["path"]).read_bytes()).hexdigest()
     assert result["file_sha256"] == digest
-    assert load_for_eval(result["path"]).describe["file_sha256"] == digest
+    assert load_policy_file(result["path"]).describe["file_sha256"] == digest

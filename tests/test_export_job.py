@@ -11,8 +11,9 @@ import torch
 from tests.hydra_utils import compose_config
 from upp import keys
 from upp.checkpoint import load_policy
-from upp.eval.run import evaluate, load_for_eval
+from upp.eval.run import evaluate
 from upp.export import example_batch, export_from_config, exported_chunk_fn, load_exported
+from upp.runtime.loading import load_policy_file
 from upp.sim.config import EnvConfig
 
 
@@ -124,14 +125,14 @@ def test_eval_overrides_t_exec_for_both_file_kinds(tiny_checkpoint: Path, tmp_pa
         compose_config("export", [f"checkpoint={tiny_checkpoint}", f"output={out}"], output_dir=tmp_path)
     )
     for path in (tiny_checkpoint, out):
-        trained = load_for_eval(path)
-        assert load_for_eval(path, n_action_steps=None).n_action_steps == trained.n_action_steps
-        loaded = load_for_eval(path, n_action_steps=1)
+        trained = load_policy_file(path)
+        assert load_policy_file(path, n_action_steps=None).n_action_steps == trained.n_action_steps
+        loaded = load_policy_file(path, n_action_steps=1)
         assert loaded.n_action_steps == 1 and loaded.describe["n_action_steps"] == 1
         with pytest.raises(ValueError, match="T_exec"):
-            load_for_eval(path, n_action_steps=0)
+            load_policy_file(path, n_action_steps=0)
         with pytest.raises(ValueError, match=f"T_pred={trained.horizon}"):
-            load_for_eval(path, n_action_steps=trained.horizon + 1)
+            load_policy_file(path, n_action_steps=trained.horizon + 1)
 
 
 def _load_script(name: str):
@@ -145,36 +146,40 @@ def _load_script(name: str):
     return module
 
 
-def test_exported_controller_needs_torch_only(tiny_checkpoint: Path, tmp_path: Path):
-    """The deploy controller runs with `upp` unimportable (as on a robot with only torch)."""
+def test_runtime_runs_an_exported_file_without_the_simulator_or_the_training_stack(
+    tiny_checkpoint: Path, tmp_path: Path
+):
+    """What a robot-side process runs (upp.runtime: loading, controller, guard) needs torch and
+    numpy, not MuJoCo, gymnasium, Lightning or Hydra."""
     import subprocess
     import sys
-
-    from tests.conftest import REPO_ROOT
 
     out = tmp_path / "policy.pt"
     export_from_config(
         compose_config("export", [f"checkpoint={tiny_checkpoint}", f"output={out}"], output_dir=tmp_path)
     )
     code = f"""
-import sys, importlib.util
-sys.modules["upp"] = None  # any `import upp...` now fails
-import numpy as np
-spec = importlib.util.spec_from_file_location("d", {str(REPO_ROOT / "scripts" / "deploy_exported.py")!r})
-d = importlib.util.module_from_spec(spec); spec.loader.exec_module(d)
-c = d.ExportedController({str(out)!r})
-h, w = c.meta["image_shape"]
-c.reset({{"goal": np.eye(8, dtype=np.float32)[2]}})
-obs = {{"observation.images.table": np.zeros((h, w, 3), np.uint8),
-       "observation.images.wrist": np.zeros((h, w, 3), np.uint8),
-       "observation.state": np.array([0.3, 0, 0.008, 1, 0, 0, 0], np.float32)}}
-acts = [c(obs) for _ in range(10)]
+import sys
+for name in ("mujoco", "gymnasium", "lightning", "hydra", "omegaconf", "upp.sim"):
+    sys.modules[name] = None  # any import of these now fails
+import numpy as np, torch
+from upp.runtime.controller import env_tensor
+from upp.runtime.guard import GuardConfig
+from upp.runtime.loading import load_policy_file
+p = load_policy_file({str(out)!r})
+c = p.controller(1, "cpu", GuardConfig())
+h, w = p.image_hw
+c.reset(0, {{"goal": env_tensor("goal", np.eye(8, dtype=np.float32)[2])}}, noise_seed=0)
+obs = {{"observation.images.table": np.zeros((1, h, w, 3), np.uint8),
+       "observation.images.wrist": np.zeros((1, h, w, 3), np.uint8),
+       "observation.state": np.array([[0.3, 0, 0.008, 1, 0, 0, 0]], np.float32)}}
+acts = [c.act({{k: env_tensor(k, v) for k, v in obs.items()}})[0].numpy() for _ in range(10)]
 assert all(a.shape == (7,) and np.isfinite(a).all() for a in acts)
-print("ok", c.n_exec)
+print("ok", c.guard_report(0)["ticks"])
 """
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
-    assert res.stdout.startswith("ok")
+    assert res.stdout.startswith("ok 10")
 
 
 def test_deploy_script_runs_the_exported_file_in_push_env(tiny_checkpoint: Path, tmp_path: Path):
@@ -188,3 +193,4 @@ def test_deploy_script_runs_the_exported_file_in_push_env(tiny_checkpoint: Path,
     assert result["ticks"] == EnvConfig(time_limit_s=0.5).max_ticks_for("grouping")
     assert result["latency_ms"]["max"] > 0
     assert set(result["errors"]) == {"pair_distance_m", "angle_diff_rad"}
+    assert result["guard"]["ticks"] == result["ticks"] and len(result["file_sha256"]) == 64

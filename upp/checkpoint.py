@@ -9,7 +9,6 @@ checkpoints hold nothing else) and the stored model config is instantiated only 
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import os
 import pickle
 import re
@@ -27,15 +26,6 @@ def atomic_torch_save(obj: Any, path: str | os.PathLike) -> None:
     """``torch.save`` to a temporary file in the same folder, fsync, then rename over ``path``."""
     with atomic_path(path) as tmp:
         torch.save(obj, tmp)
-
-
-def file_sha256(path: str | os.PathLike) -> str:
-    """Hex sha256 of the file's bytes (recorded with evaluations and exports to identify a policy file)."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 @contextlib.contextmanager

@@ -197,13 +197,15 @@ def _raw_object_poses(encoder: torch.nn.Module, b: int, t: int, g: torch.Generat
 
 
 def exported_chunk_fn(module: torch.jit.ScriptModule, meta: Mapping[str, Any]):
-    """``batch -> (B, T_pred, 7)`` over an exported sampler, drawing the initial noise itself."""
+    """``(batch, noise=None) -> (B, T_pred, 7)`` over an exported sampler (``Policy.predict_chunk``'s
+    signature); without ``noise`` it draws the initial noise from torch's global RNG."""
     names = [n for n in meta["inputs"] if n != "noise"]
     horizon = int(meta["output"]["shape"][1])
 
-    def chunk(batch: Mapping[str, Tensor]) -> Tensor:
+    def chunk(batch: Mapping[str, Tensor], noise: Tensor | None = None) -> Tensor:
         first = batch[names[0]]
-        noise = torch.randn(first.shape[0], horizon, keys.ACTION_DIM, device=first.device)
+        if noise is None:
+            noise = torch.randn(first.shape[0], horizon, keys.ACTION_DIM, device=first.device)
         return module(*(batch[n] for n in names), noise)
 
     return chunk
@@ -215,8 +217,8 @@ def export_from_config(cfg: Any) -> dict[str, Any]:
     The file holds normalization, encoders and the K-step sampler with CFG; its metadata records
     the inputs, K, the guidance scale and where the weights came from.
     """
-    from upp.checkpoint import file_sha256, load_policy
-    from upp.fileio import atomic_path
+    from upp.checkpoint import load_policy
+    from upp.fileio import atomic_path, file_sha256
 
     policy, _ = load_policy(cfg.checkpoint, use_ema=cfg.use_ema)
     if cfg.get("cfg_scale") is not None:

@@ -19,7 +19,6 @@ conditioner) and regresses the objective's target on the non-padded steps.
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -32,6 +31,7 @@ from upp.models.crop import PromptAwareCrop
 from upp.normalize import ACTION_FRAMES, MinMaxNormalizer, absolute_from_relative, relative_to_state
 from upp.objectives.base import ModelFn, Objective, masked_mse
 from upp.objectives.cfg import guided_model_fn
+from upp.runtime.controller import RecedingHorizonController
 
 _NORMALIZED = {keys.STATE: "state", keys.ACTION: "action", keys.ENV_STATE: "env_state"}
 _DIMS = {keys.STATE: keys.STATE_DIM, keys.ACTION: keys.ACTION_DIM, keys.ENV_STATE: keys.ENV_STATE_DIM}
@@ -131,8 +131,9 @@ class Policy(nn.Module):
         self.normalizers = nn.ModuleDict(
             {_NORMALIZED[k]: MinMaxNormalizer(_DIMS[k], min_range, name=k) for k in norm_keys}
         )
-        self._queues: dict[str, deque[Tensor]] = {}
-        self._action_queue: deque[Tensor] = deque()
+        self._controller: RecedingHorizonController | None = (
+            None  # upp.runtime's controller behind select_action, made on first use
+        )
 
     # ------------------------------------------------------------------ description
     @property
@@ -349,28 +350,31 @@ class Policy(nn.Module):
 
     def reset(self) -> None:
         """Forget the observation history and queued actions (call at every episode start)."""
-        self._queues = {}
-        self._action_queue = deque()
+        self._controller = None
 
     @torch.no_grad()
     def select_action(self, obs: Mapping[str, Tensor]) -> Tensor:
         """(B, 7): the next action. ``obs`` holds single-step ``observation_keys`` (B, ...) and the goal.
 
-        Keeps the last T_obs observations (repeating the first one after ``reset``) and replans a
-        chunk every ``n_action_steps`` calls, executing its first ``n_action_steps`` actions.
+        LeRobot's policy API over the one receding-horizon controller
+        (:class:`upp.runtime.controller.RecedingHorizonController`, one slot per batch row, no
+        motion guard: a model-level call; the paths to an env or a robot guard their commands):
+        the last T_obs observations (the first one repeated after ``reset``), a chunk every
+        ``n_action_steps`` calls, its first ``n_action_steps`` actions executed.
         """
         missing = [k for k in (*self.observation_keys, *self.goal_keys) if k not in obs]
         if missing:
             raise KeyError(f"observation is missing {missing}; got {sorted(obs)}")
-        for k in self.observation_keys:
-            x = obs[k]
-            if k not in self._queues:
-                self._queues[k] = deque([x] * self.n_obs_steps, maxlen=self.n_obs_steps)
-            else:
-                self._queues[k].append(x)
-        if not self._action_queue:
-            batch = {k: torch.stack(list(q), dim=1) for k, q in self._queues.items()}  # (B, T_obs, ...)
-            batch.update({k: obs[k] for k in self.goal_keys})
-            chunk = self.predict_chunk(batch)  # (B, T_pred, 7)
-            self._action_queue.extend(chunk[:, : self.n_action_steps].unbind(dim=1))
-        return self._action_queue.popleft()
+        b = obs[self.observation_keys[0]].shape[0]
+        if self._controller is None or self._controller.n_slots != b:
+            self._controller = RecedingHorizonController(
+                self.predict_chunk,
+                b,
+                self.n_obs_steps,
+                self.n_action_steps,
+                self.horizon,
+                self.observation_keys,
+            )
+            for s in range(b):
+                self._controller.reset(s, {k: obs[k][s] for k in self.goal_keys})
+        return self._controller.act(obs).to(self._device(), torch.float32)

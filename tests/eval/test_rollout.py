@@ -9,23 +9,29 @@ import torch
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from upp import keys
-from upp.eval.agent import PolicyAgent
 from upp.eval.episodes import EpisodeSpec
 from upp.eval.rollout import run_episodes
 from upp.eval.run import make_eval_env
+from upp.runtime.controller import RecedingHorizonController
+from upp.runtime.guard import GuardConfig
 from upp.sim.config import EnvConfig
 
 
-def hold_pose(batch: dict[str, torch.Tensor]) -> torch.Tensor:
+def hold_pose(batch: dict[str, torch.Tensor], noise: torch.Tensor) -> torch.Tensor:
     """A chunk that keeps the end effector where it is (B, 4, 7)."""
     return batch[keys.STATE][:, -1:].expand(-1, 4, -1)
+
+
+def holding(n: int) -> RecedingHorizonController:
+    obs_keys = (keys.IMAGE_TABLE, keys.IMAGE_WRIST, keys.STATE)
+    return RecedingHorizonController(hold_pose, n, 2, 4, 4, obs_keys, guard=GuardConfig())
 
 
 def test_more_episodes_than_slots_and_idle_slots(tmp_path):
     config = dataclasses.replace(EnvConfig(), image_height_px=48, image_width_px=64, time_limit_s=0.5)
     make = functools.partial(make_eval_env, config, "prompt", str(tmp_path))
     envs = SyncVectorEnv([make, make], autoreset_mode=AutoresetMode.DISABLED)
-    agent = PolicyAgent(hold_pose, n_envs=2, n_obs_steps=2, n_action_steps=4)
+    agent = holding(2)
     episodes = [
         EpisodeSpec("table1/displacement", 0, record_video=True),
         EpisodeSpec("table1/grouping", 1, prompt_kind="vlm"),
@@ -44,7 +50,7 @@ def test_more_episodes_than_slots_and_idle_slots(tmp_path):
     assert records[2]["video"] is None
     # the same episodes give the same records (scenes come from the evaluation seed stream)
     envs = SyncVectorEnv([make], autoreset_mode=AutoresetMode.DISABLED)
-    again = run_episodes(envs, PolicyAgent(hold_pose, 1, 2, 4), episodes, progress=False)
+    again = run_episodes(envs, holding(1), episodes, progress=False)
     envs.close()
     assert [r["prompt"] for r in again] == [r["prompt"] for r in records]
     assert [r["errors"] for r in again] == [r["errors"] for r in records]

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from upp import keys
+from upp.runtime.controller import env_tensor
 
 LeadInResult = tuple[dict[str, np.ndarray], dict[str, Any], bool]
 """(observation, info, ended): the env's state when the expert takes over; ``ended`` if the episode
@@ -70,27 +71,20 @@ class PolicyLeadIn:
     """
 
     def __init__(self, config: TakeoverConfig, env_image_hw: tuple[int, int], device: str = "cpu") -> None:
-        from upp.eval.agent import PolicyAgent
-        from upp.eval.run import load_for_eval
+        from upp.runtime.guard import GuardConfig
+        from upp.runtime.loading import load_policy_file
 
         if not config.enabled:
             raise ValueError("PolicyLeadIn needs takeover.checkpoint (a .ckpt or an exported .pt)")
         self.config = config
-        self.policy = load_for_eval(str(config.checkpoint), device, config.use_ema)
+        self.policy = load_policy_file(str(config.checkpoint), device, config.use_ema)
         reads_images = any(k in keys.CAMERAS for k in self.policy.observation_keys)
         if reads_images and tuple(self.policy.image_hw) != tuple(env_image_hw):
             raise ValueError(
                 f"takeover policy {config.checkpoint!r} reads {self.policy.image_hw} images but the "
                 f"collection env renders {tuple(env_image_hw)}; collect at the policy's resolution"
             )
-        self.agent = PolicyAgent(
-            self.policy.chunk_fn,
-            1,
-            self.policy.n_obs_steps,
-            self.policy.n_action_steps,
-            device,
-            self.policy.observation_keys,
-        )
+        self.controller = self.policy.controller(1, device, GuardConfig())
 
     def _goal(self, env: Any, info: dict[str, Any]) -> dict[str, np.ndarray]:
         if self.policy.conditioning == "prompt":
@@ -105,10 +99,13 @@ class PolicyLeadIn:
         self, env: Any, obs: dict[str, np.ndarray], info: dict[str, Any], steps: int
     ) -> LeadInResult:
         """Run the policy for ``steps`` control steps from ``(obs, info)`` (just after ``env.reset``)."""
-        self.agent.reset(0, self._goal(env, info))
+        self.controller.reset(0, {k: env_tensor(k, v) for k, v in self._goal(env, info).items()})
         for _ in range(int(steps)):
             full = {**obs, keys.ENV_STATE: keys.env_state_vector(info["object_poses"])}
-            action = self.agent.act({k: np.asarray(full[k])[None] for k in self.policy.observation_keys})[0]
+            wanted = (*self.policy.observation_keys, keys.STATE)
+            action = self.controller.act({k: env_tensor(k, np.asarray(full[k]))[None] for k in wanted})[
+                0
+            ].numpy()
             obs, _, terminated, truncated, info = env.step(action)
             if terminated or truncated:
                 return obs, info, True

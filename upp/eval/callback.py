@@ -11,7 +11,8 @@ import lightning as L
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from upp.eval.run import LoadedPolicy, rollout_suite, suite_episodes
+from upp.eval.run import rollout_suite, suite_episodes
+from upp.runtime.loading import LoadedPolicy
 
 log = logging.getLogger(__name__)
 
@@ -86,7 +87,14 @@ class RolloutCallback(L.Callback):
             episodes = suite_episodes(self.suite, self.prompt_kind, self.videos_per_setting)
             video_dir = Path(trainer.default_root_dir) / "rollouts" / f"step_{trainer.global_step:07d}"
             summary, records = rollout_suite(
-                loaded, env_config, episodes, self.n_envs, str(pl_module.device), video_dir, progress=False
+                loaded,
+                env_config,
+                episodes,
+                self.n_envs,
+                str(pl_module.device),
+                video_dir,
+                progress=False,
+                noise_seed=0,  # the same noise per episode at every step: rollouts compare across steps
             )
         finally:
             policy.train(was_training)

@@ -9,6 +9,7 @@ camera, prompt drawn, when asked).
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -95,9 +96,17 @@ class EvalEnv(gym.Wrapper):
                 raise RuntimeError("EvalEnv.reset needs next_episode to be set to an EpisodeSpec")
             self._done, self.last_record = True, None
             return self._last, self._public(self._last_info)
-        scene = scene_sampler(spec.setting, split="eval").sample(spec.seed)
-        obs, info = self.env.reset(seed=spec.seed, options={"scene": scene, "prompt_kind": spec.prompt_kind})
-        self._episode, self._done, self._ticks, self.last_record = spec, False, 0, None
+        self._episode, self._ticks = spec, 0
+        try:
+            scene = scene_sampler(spec.setting, split="eval").sample(spec.seed)
+            obs, info = self.env.reset(
+                seed=spec.seed, options={"scene": scene, "prompt_kind": spec.prompt_kind}
+            )
+        except Exception as err:  # one bad episode is recorded, never the end of the suite
+            self._close_video(keep=False)
+            self._done, self.last_record = True, self._error_record(err, "reset")
+            return self._last or self._blank(), {"success": False}
+        self._done, self.last_record = False, None
         table = obs[keys.IMAGE_TABLE]
         self._goal = {
             keys.GOAL: info["prompt"].goal_vector(),
@@ -148,7 +157,12 @@ class EvalEnv(gym.Wrapper):
             # An idle slot (its episode ended, nothing left to run) while other slots go on: the
             # PushEnv refuses steps after an episode ends, so hold the final observation.
             return self._last, 0.0, False, False, self._public(self._last_info)
-        obs, reward, terminated, truncated, info = self.env.step(action)
+        try:
+            obs, reward, terminated, truncated, info = self.env.step(action)
+        except Exception as err:  # recorded as this episode's error; the suite goes on
+            self._done, self.last_record = True, self._error_record(err, f"step {self._ticks}")
+            self._close_video(keep=False)
+            return self._last, 0.0, True, False, {"success": False}
         self._ticks += 1
         if self._video is not None:
             self._add_frame(obs)
@@ -163,6 +177,28 @@ class EvalEnv(gym.Wrapper):
         # Vector envs stack infos across slots, which fails for per-object arrays of different
         # sizes; the full info stays here, the runner reads ``last_record``.
         return {"success": bool(info.get("success", False))}
+
+    def _blank(self) -> dict[str, np.ndarray]:
+        """An all-zero observation (a slot whose very first episode failed at reset)."""
+        return {k: np.zeros(sp.shape, sp.dtype) for k, sp in self.observation_space.spaces.items()}
+
+    def _error_record(self, err: Exception, where: str) -> dict[str, Any]:
+        """The record of an episode that raised: a failure with the reason, no outcome."""
+        assert self._episode is not None
+        message = f"{type(err).__name__} at {where}: {err}"
+        logging.getLogger(__name__).warning(
+            "episode %s seed %d: %s", self._episode.setting, self._episode.seed, message
+        )
+        return {
+            **asdict(self._episode),
+            "task": self._episode.setting.rsplit("/", 1)[-1],
+            "success": False,
+            "failure": "error",
+            "error": message,
+            "errors": {},
+            "length": self._ticks,
+            "video": None,
+        }
 
     def _record(self, info: dict[str, Any], truncated: bool) -> dict[str, Any]:
         assert self._episode is not None

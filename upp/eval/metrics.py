@@ -68,6 +68,7 @@ def summarize(records: Iterable[Mapping[str, Any]], key: str = "task") -> dict[s
             "episodes": rate.n,
             "mean_errors": {k: sum(v) / len(v) for k, v in sorted(errors.items())},
             "mean_length": sum(int(r.get("length", 0)) for r in rs) / len(rs),
+            "errored": sum(1 for r in rs if r.get("failure") == "error"),
         }
     return out
 
@@ -78,8 +79,9 @@ def markdown_table(summary: Mapping[str, Mapping[str, Any]], title: str = "") ->
     lines += ["| task | success % | 95% CI | episodes | mean errors |", "|---|---|---|---|---|"]
     for task, s in summary.items():
         errs = ", ".join(f"{k}={v:.3g}" for k, v in s["mean_errors"].items())
+        errored = f" ({s['errored']} errored)" if s.get("errored") else ""
         lines.append(
             f"| {task} | {100 * s['success_rate']:.0f} | [{100 * s['ci95_low']:.0f}, {100 * s['ci95_high']:.0f}]"
-            f" | {s['episodes']} | {errs} |"
+            f" | {s['episodes']}{errored} | {errs} |"
         )
     return "\n".join(lines) + "\n"

@@ -1,0 +1,143 @@
+import numpy as np
+import pytest
+import torch
+
+from upp import keys
+from upp.runtime.controller import RecedingHorizonController, env_tensor
+from upp.runtime.guard import GuardConfig
+
+OBS_KEYS = (keys.IMAGE_TABLE, keys.IMAGE_WRIST, keys.STATE)
+
+
+def _obs(n: int, tick: int) -> dict[str, torch.Tensor]:
+    state = np.zeros((n, 7), dtype=np.float32)
+    state[:, 0] = tick
+    state[:, 1] = np.arange(n)
+    obs = {
+        keys.IMAGE_TABLE: np.full((n, 4, 6, 3), tick, dtype=np.uint8),
+        keys.IMAGE_WRIST: np.zeros((n, 4, 6, 3), dtype=np.uint8),
+        keys.STATE: state,
+    }
+    return {k: env_tensor(k, v) for k, v in obs.items()}
+
+
+def _goal(g: np.ndarray) -> dict[str, torch.Tensor]:
+    return {keys.GOAL: env_tensor(keys.GOAL, g)}
+
+
+def controller(
+    fn, n: int, t_obs: int, t_exec: int, horizon: int = 5, guard=None
+) -> RecedingHorizonController:
+    return RecedingHorizonController(fn, n, t_obs, t_exec, horizon, OBS_KEYS, guard=guard)
+
+
+class Recorder:
+    """A chunk predictor whose k-th action of a chunk encodes (call number, window, k)."""
+
+    def __init__(self, horizon: int = 5) -> None:
+        self.calls: list[dict[str, torch.Tensor]] = []
+        self.noises: list[torch.Tensor] = []
+        self.horizon = horizon
+
+    def __call__(self, batch: dict[str, torch.Tensor], noise: torch.Tensor) -> torch.Tensor:
+        assert noise.shape == (batch[keys.STATE].shape[0], self.horizon, 7)
+        self.calls.append(batch)
+        self.noises.append(noise)
+        b = batch[keys.STATE].shape[0]
+        out = torch.zeros(b, self.horizon, 7)
+        out[:, :, 0] = len(self.calls)
+        out[:, :, 1] = batch[keys.STATE][:, -1, 0, None]  # tick of the newest observation
+        out[:, :, 2] = torch.arange(self.horizon, dtype=torch.float32)
+        return out
+
+
+def test_queue_refills_every_n_action_steps_and_history_pads_first_frame():
+    rec = Recorder()
+    agent = controller(rec, 2, 2, 3)
+    for s in range(2):
+        agent.reset(s, _goal(np.eye(8, dtype=np.float32)[s]))
+    actions = [agent.act(_obs(2, t)) for t in range(7)]
+    assert len(rec.calls) == 3  # ticks 0, 3, 6
+    first = rec.calls[0]
+    assert first[keys.IMAGE_TABLE].shape == (2, 2, 3, 4, 6) and first[keys.IMAGE_TABLE].dtype == torch.uint8
+    torch.testing.assert_close(first[keys.STATE][:, 0], first[keys.STATE][:, 1])  # padded with o_0
+    torch.testing.assert_close(rec.calls[1][keys.STATE][0, :, 0], torch.tensor([2.0, 3.0]))
+    torch.testing.assert_close(first[keys.GOAL], torch.eye(8)[:2])
+    np.testing.assert_array_equal([a[0, 2] for a in actions], [0, 1, 2, 0, 1, 2, 0])  # k within chunk
+    np.testing.assert_array_equal([a[0, 1] for a in actions], [0, 0, 0, 3, 3, 3, 6])
+
+
+def test_slots_restart_independently():
+    rec = Recorder()
+    agent = controller(rec, 2, 2, 3)
+    for s in range(2):
+        agent.reset(s, _goal(np.zeros(8, dtype=np.float32)))
+    agent.act(_obs(2, 0))
+    agent.reset(1, _goal(np.ones(8, dtype=np.float32)))
+    a = agent.act(_obs(2, 1), active=np.array([True, True]))
+    assert rec.calls[-1][keys.STATE].shape[0] == 1  # only slot 1 needed a new chunk
+    torch.testing.assert_close(rec.calls[-1][keys.GOAL], torch.ones(1, 8))
+    assert a[0, 2] == 1 and a[1, 2] == 0
+    b = agent.act(_obs(2, 2), active=np.array([False, True]))
+    assert np.isnan(b[0]).all() and not np.isnan(b[1]).any()
+
+
+def test_bad_chunk_shape_is_reported():
+    agent = controller(lambda batch, noise: torch.zeros(1, 2, 7), 1, 1, 4)
+    agent.reset(0, _goal(np.zeros(8, dtype=np.float32)))
+    with pytest.raises(ValueError, match="expected"):
+        agent.act(_obs(1, 0))
+
+
+def test_a_seeded_slot_draws_the_same_noise_whatever_shares_its_batch():
+    """Per-slot noise generators: an episode's chunks do not depend on the other slots."""
+    alone, paired = Recorder(), Recorder()
+    one = controller(alone, 1, 2, 3)
+    one.reset(0, _goal(np.zeros(8, dtype=np.float32)), noise_seed=42)
+    two = controller(paired, 2, 2, 3)
+    two.reset(0, _goal(np.zeros(8, dtype=np.float32)), noise_seed=7)
+    two.reset(1, _goal(np.zeros(8, dtype=np.float32)), noise_seed=42)
+    for t in range(7):
+        one.act({k: v[1:] for k, v in _obs(2, t).items()})
+        two.act(_obs(2, t))
+    assert len(alone.noises) == len(paired.noises) == 3
+    for a, b in zip(alone.noises, paired.noises, strict=True):
+        torch.testing.assert_close(a[0], b[1], rtol=0, atol=0)
+        assert not torch.equal(b[0], b[1])
+
+
+def test_every_action_leaves_through_the_guard():
+    """A chunk of NaN, far-away and tilted poses reaches the caller finite, in the box, a bounded
+    step from the previous command, tool down; every intervention is counted."""
+    bad = torch.tensor(
+        [
+            [float("nan")] * 7,
+            [1000.0, -1000.0, 5.0, 1.0, 0.0, 0.0, 0.0],
+            [0.30, 0.00, 0.008, 0.9, 0.3, 0.0, 0.0],  # tilted 37 deg
+            [0.31, 0.00, 0.008, 1.0, 0.0, 0.0, 0.0],
+        ]
+    )
+    cfg = GuardConfig()
+    agent = controller(lambda batch, noise: bad[None].clone(), 1, 1, 4, horizon=4, guard=cfg)
+    agent.reset(0, _goal(np.zeros(8, dtype=np.float32)))
+    start = np.array([0.30, 0.00, 0.008, 1.0, 0.0, 0.0, 0.0], dtype=np.float32)
+    obs = {
+        keys.IMAGE_TABLE: torch.zeros(1, 3, 4, 6, dtype=torch.uint8),
+        keys.IMAGE_WRIST: torch.zeros(1, 3, 4, 6, dtype=torch.uint8),
+    }
+    out = []
+    for _ in range(4):
+        out.append(agent.act({**obs, keys.STATE: torch.from_numpy(start)[None]})[0].numpy())
+    out = np.stack(out)
+    assert np.isfinite(out).all()
+    np.testing.assert_allclose(out[0], start, atol=1e-7)  # NaN: held at the measured pose
+    assert cfg.workspace_x_m[0] <= out[1, 0] <= cfg.workspace_x_m[1] and out[1, 2] <= cfg.z_m[1]
+    assert np.hypot(*(out[1, :2] - out[0, :2])) == pytest.approx(cfg.max_step_m)
+    np.testing.assert_allclose(out[2, 4:6], 0.0)  # projected back to tool down
+    np.testing.assert_array_equal(
+        out[3], bad[3].numpy().astype(np.float64)
+    )  # a safe pose goes through unchanged
+    report = agent.guard_report(0)
+    assert report["ticks"] == 4 and report["rejected_nonfinite"] == 1
+    assert report["clipped_workspace"] == 1 and report["clipped_z"] == 1 and report["clipped_step"] >= 1
+    assert report["projected_tilt"] == 1

@@ -112,12 +112,15 @@ class MotionGuard:
             held = np.array([*current[:3], yaw])
             self._last = self._clip_box(held, count=False)
         a = np.asarray(action, dtype=np.float64).reshape(-1)
-        norm = float(np.linalg.norm(a[3:])) if a.shape == (7,) and np.isfinite(a).all() else 0.0
-        if not norm > 1e-6:
+        scale = float(np.abs(a[3:]).max()) if a.shape == (7,) and np.isfinite(a).all() else 0.0
+        if not scale > 1e-9:  # not 7 finite numbers, or no rotation at all
             self.counts["rejected_nonfinite"] += 1
             return self._pose(self._last)
+        q = a[3:] / scale  # scaled first: a huge quaternion must not overflow its norm
+        unit = q / np.linalg.norm(q)
+        norm = scale * float(np.linalg.norm(q))
         before = sum(self.counts[e] for e in EVENTS)
-        yaw, tilt = _yaw_of(a[3:] / norm)
+        yaw, tilt = _yaw_of(unit)
         if tilt > cfg.max_tilt_rad:
             self.counts["projected_tilt"] += 1
         target = self._clip_box(np.array([a[0], a[1], a[2], yaw]), count=True)

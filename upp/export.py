@@ -159,9 +159,11 @@ def example_batch(policy: Policy, batch_size: int = 1, seed: int = 0) -> dict[st
         raise ValueError("the policy does not record its image_shape; cannot build example images")
     g = torch.Generator().manual_seed(seed)
     b, t = batch_size, policy.n_obs_steps
-    out: dict[str, Tensor] = {}
+    out: dict[str, Tensor] = policy.encoder.example_raw_inputs(b, t, g)  # inputs it reads in robot units
     for k in (*policy.observation_keys, *policy.goal_keys):
-        if k in keys.CAMERAS:
+        if k in out:
+            continue
+        elif k in keys.CAMERAS:
             out[k] = torch.randint(0, 256, (b, t, 3, *policy.image_shape), generator=g, dtype=torch.uint8)
         elif k == keys.GOAL_IMAGE:
             out[k] = torch.randint(0, 256, (b, 3, *policy.image_shape), generator=g, dtype=torch.uint8)
@@ -169,31 +171,11 @@ def example_batch(policy: Policy, batch_size: int = 1, seed: int = 0) -> dict[st
             h, w = policy.image_shape or (240, 320)
             goal = Prompt("grouping", (0.3 * w, 0.4 * h), (0.6 * w, 0.5 * h), (w, h)).goal_vector()
             out[k] = torch.from_numpy(goal).expand(b, -1).clone()
-        elif k == keys.ENV_STATE and k not in policy._norm_keys():
-            out[k] = _raw_object_poses(policy.encoder, b, t, g)
         else:
-            norm = policy._normalizer(k)  # [center - half_range, center + half_range] is the data range
+            norm = policy.normalizer(k)  # [center - half_range, center + half_range] is the data range
             u = 2 * torch.rand((b, t, norm.center.shape[-1]), generator=g) - 1
             out[k] = norm.center.float() + norm.half_range.float() * u
     return out
-
-
-def _raw_object_poses(encoder: torch.nn.Module, b: int, t: int, g: torch.Generator) -> Tensor:
-    """``(B, T, MAX_OBJECTS * 4)`` poses ``[x_m, y_m, theta_rad, present]`` in robot units for an
-    encoder that reads them without a normalizer (``ObjectTokenEncoder``): inside its workspace
-    (``ws_mid`` +- ``ws_half``), the first half of the slots present, the others all zero as the
-    environment leaves empty slots."""
-    mid, half = getattr(encoder, "ws_mid", None), getattr(encoder, "ws_half", None)
-    if mid is None or half is None:
-        raise ValueError(
-            f"{type(encoder).__name__} reads raw object poses but gives no workspace (ws_mid, ws_half) "
-            "to draw example poses from"
-        )
-    n = keys.MAX_OBJECTS
-    xy = mid.float() + half.float() * (2 * torch.rand((b, t, n, 2), generator=g) - 1)
-    theta = (2 * torch.rand((b, t, n, 1), generator=g) - 1) * torch.pi
-    present = (torch.arange(n) < (n + 1) // 2).float().expand(b, t, n)[..., None]
-    return (torch.cat([xy, theta, torch.ones_like(theta)], dim=-1) * present).reshape(b, t, n * 4)
 
 
 def exported_chunk_fn(module: torch.jit.ScriptModule, meta: Mapping[str, Any]):

@@ -28,6 +28,7 @@ from torch import Tensor, nn
 from upp import keys
 from upp.models.conditioning import GoalConditioner
 from upp.models.crop import PromptAwareCrop
+from upp.models.encoder import PerceptionEncoder
 from upp.normalize import ACTION_FRAMES, MinMaxNormalizer, absolute_from_relative, relative_to_state
 from upp.objectives.base import ModelFn, Objective, masked_mse
 from upp.objectives.cfg import guided_model_fn
@@ -41,8 +42,9 @@ class Policy(nn.Module):
     """Goal-conditioned action-chunk policy (flow matching or diffusion).
 
     Args:
-        encoder: per-step perception features; exposes ``input_keys``, ``out_dim`` and
-            ``image_encoder`` (None for object poses). Built from ``conf/model/encoder``.
+        encoder: per-step perception features, a :class:`~upp.models.encoder.PerceptionEncoder`
+            (its interface: input keys, feature size, image encoder, raw inputs, goal reading).
+            Built from ``conf/model/encoder``.
         obs_encoder: partial ``ObservationEncoder`` (completed with feature/state/goal sizes).
         denoiser: partial ``DiT`` (completed with action/horizon/obs/goal sizes).
         objective: ``FlowMatching`` or ``Diffusion``.
@@ -65,7 +67,7 @@ class Policy(nn.Module):
 
     def __init__(
         self,
-        encoder: nn.Module,
+        encoder: PerceptionEncoder,
         obs_encoder: Callable[..., nn.Module],
         denoiser: Callable[..., nn.Module],
         objective: Objective,
@@ -102,7 +104,11 @@ class Policy(nn.Module):
         self.action_frame = action_frame
 
         self.encoder = encoder
-        image_encoder = getattr(encoder, "image_encoder", None)
+        if not isinstance(encoder, PerceptionEncoder):
+            raise TypeError(
+                f"encoder must be a upp.models.encoder.PerceptionEncoder, got {type(encoder).__name__}"
+            )
+        image_encoder = encoder.image_encoder
         # A policy that reads no images (object poses) can still be goal-image conditioned: the
         # goal image then goes through its own encoder (owned, trained and saved here).
         self.goal_image_encoder = goal_image_encoder if image_encoder is None else None
@@ -124,7 +130,7 @@ class Policy(nn.Module):
         self.objective = objective
         # Object poses are min-max normalized unless the encoder reads them in robot units
         # (``ObjectTokenEncoder`` projects them through the camera).
-        env_state_raw = not getattr(encoder, "normalizes_env_state", True)
+        env_state_raw = not encoder.normalizes_env_state
         norm_keys = [keys.STATE, keys.ACTION] + [
             k for k in encoder.input_keys if k == keys.ENV_STATE and not env_state_raw
         ]
@@ -161,7 +167,7 @@ class Policy(nn.Module):
 
     def describe(self) -> dict[str, Any]:
         """What was built, for run logs: conditioning, objective, sizes, where the weights came from."""
-        image_encoder = getattr(self.encoder, "image_encoder", None)
+        image_encoder = self.encoder.image_encoder
         return {
             "conditioning": self.conditioning,
             "objective": self.objective.name,
@@ -177,7 +183,7 @@ class Policy(nn.Module):
 
     def param_groups(self) -> dict[str, list[nn.Parameter]]:
         """ "backbone": the image trunk (trained at a lower lr); "rest": everything else."""
-        image_encoder = getattr(self.encoder, "image_encoder", None)
+        image_encoder = self.encoder.image_encoder
         backbone = list(image_encoder.trunk.parameters()) if image_encoder is not None else []
         ids = {id(p) for p in backbone}
         return {"backbone": backbone, "rest": [p for p in self.parameters() if id(p) not in ids]}
@@ -185,7 +191,7 @@ class Policy(nn.Module):
     def set_normalization(self, stats: Mapping[str, Mapping[str, Any]]) -> None:
         """Store min/max of each normalized key (STATE, ACTION, and ENV_STATE for the low-dim encoder;
         with ``action_frame="relative"`` the action normalizer takes ``keys.ACTION_RELATIVE``)."""
-        source = {k: k for k in self._norm_keys()}
+        source = {k: k for k in self.normalized_keys()}
         if self.action_frame == "relative":
             source[keys.ACTION] = keys.ACTION_RELATIVE
         missing = [s for s in source.values() if s not in stats]
@@ -194,15 +200,17 @@ class Policy(nn.Module):
         for key, src in source.items():
             self.normalizers[_NORMALIZED[key]].set_stats(stats[src])
 
-    def _norm_keys(self) -> list[str]:
+    def normalized_keys(self) -> list[str]:
+        """The batch keys the policy min-max normalizes (the stats it stores)."""
         return [k for k, name in _NORMALIZED.items() if name in self.normalizers]
 
-    def _normalizer(self, key: str) -> MinMaxNormalizer:
+    def normalizer(self, key: str) -> MinMaxNormalizer:
+        """The normalizer of ``key`` (one of :meth:`normalized_keys`)."""
         return self.normalizers[_NORMALIZED[key]]  # type: ignore[return-value]
 
     # ------------------------------------------------------------------ input handling
     def _device(self) -> torch.device:
-        return self._normalizer(keys.STATE).center.device
+        return self.normalizer(keys.STATE).center.device
 
     def _check_batch(self, batch: Mapping[str, Tensor], training: bool) -> int:
         needed = self.required_keys if training else (*self.observation_keys, *self.goal_keys)
@@ -254,23 +262,23 @@ class Policy(nn.Module):
             out[keys.ACTION] = relative_to_state(out[keys.ACTION].float(), out[keys.STATE][:, -1].float())
         if self.crop is not None:
             out = self.crop(out)
-        if getattr(self.encoder, "reads_raw_state", False):
+        if self.encoder.reads_raw_state:
             out[keys.STATE_RAW] = out[keys.STATE].float()  # (B, T_obs, 7) before normalization
-        for key in self._norm_keys():
+        for key in self.normalized_keys():
             if key in out:
-                out[key] = self._normalizer(key).normalize(out[key].float())
+                out[key] = self.normalizer(key).normalize(out[key].float())
         return out
 
     @property
     def _encoder_reads_goal(self) -> bool:
         """The encoder reads the prompt's goal vector (``ObjectTokenEncoder(goal_relative=True)``);
         under goal-image or no conditioning there is none and it gets None."""
-        return bool(getattr(self.encoder, "reads_goal", False)) and self.conditioning == "prompt"
+        return self.encoder.reads_goal and self.conditioning == "prompt"
 
     def _observation(self, batch: Mapping[str, Tensor], goal: Tensor) -> tuple[Tensor, Tensor]:
         """(perception features (B, T_obs, [N,] F), normalized state (B, T_obs, 7)). ``goal`` is the
         goal feature after the null substitution (for the prompt: the goal vector itself)."""
-        if getattr(self.encoder, "reads_goal", False):
+        if self.encoder.reads_goal:
             return self.encoder(batch, goal if self._encoder_reads_goal else None), batch[keys.STATE]
         return self.encoder(batch), batch[keys.STATE]
 
@@ -342,7 +350,7 @@ class Policy(nn.Module):
     def decode_actions(self, normalized: Tensor, batch: Mapping[str, Tensor]) -> Tensor:
         """Normalized chunk (B, T_pred, 7) -> world-frame EE poses; ``batch`` gives the raw
         current state q_t (``batch[STATE][:, -1]``) for relative chunks."""
-        actions = self._normalizer(keys.ACTION).unnormalize(normalized)
+        actions = self.normalizer(keys.ACTION).unnormalize(normalized)
         if self.action_frame == "relative":
             now = batch[keys.STATE][:, -1].to(actions.device, actions.dtype)
             actions = absolute_from_relative(actions, now)

@@ -14,6 +14,7 @@ import torch
 from torch import Tensor, nn
 
 from upp import keys
+from upp.models.encoder import PerceptionEncoder
 
 _IMAGENET_MEAN = (0.485, 0.456, 0.406)
 _IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -84,7 +85,7 @@ class ImageEncoder(nn.Module):
         return self.pool(self.trunk(x)).reshape(*lead, self.out_dim)  # (..., 2K)
 
 
-class CameraEncoder(nn.Module):
+class CameraEncoder(PerceptionEncoder):
     """Per-step features of all cameras through one shared :class:`ImageEncoder` (paper: one
     ResNet34 for the table and wrist cameras): batch -> ``(B, T_obs, len(cameras) * 2K)``.
 

@@ -8,15 +8,13 @@ from collections.abc import Mapping
 from torch import Tensor, nn
 
 from upp import keys
+from upp.models.encoder import PerceptionEncoder
 
 
-class EnvStateEncoder(nn.Module):
+class EnvStateEncoder(PerceptionEncoder):
     """Base of the encoders that read object poses (``ENV_STATE``) instead of images."""
 
     image_encoder = None  # no images: no shared backbone for goal images
-    normalizes_env_state = True  # the policy min-max normalizes ENV_STATE before forward
-    reads_raw_state = False  # True: the policy also passes keys.STATE_RAW (robot units)
-    reads_goal = False  # True: forward(batch, goal) also takes g after the null-goal substitution
     _out_dim: int
 
     @property

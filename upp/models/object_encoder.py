@@ -237,6 +237,19 @@ class ObjectTokenEncoder(EnvStateEncoder):
                     parts.append((point[:, None, None, :] - xy) / self.ee_relative_scale_m * valid)
         return torch.cat(parts, dim=-1) * present  # empty slots: all zeros
 
+    def example_raw_inputs(
+        self, batch_size: int, n_obs_steps: int, generator: torch.Generator
+    ) -> dict[str, Tensor]:
+        """``ENV_STATE`` ``(B, T, MAX_OBJECTS * 4)`` poses ``[x_m, y_m, theta_rad, present]`` in robot
+        units inside the workspace, the first half of the slots present and the others all zero, as
+        the environment leaves empty slots."""
+        b, t, n, g = batch_size, n_obs_steps, keys.MAX_OBJECTS, generator
+        xy = self.ws_mid.float() + self.ws_half.float() * (2 * torch.rand((b, t, n, 2), generator=g) - 1)
+        theta = (2 * torch.rand((b, t, n, 1), generator=g) - 1) * torch.pi
+        present = (torch.arange(n) < (n + 1) // 2).float().expand(b, t, n)[..., None]
+        poses = torch.cat([xy, theta, torch.ones_like(theta)], dim=-1) * present
+        return {keys.ENV_STATE: poses.reshape(b, t, n * 4)}
+
     def forward(self, batch: Mapping[str, Tensor], goal: Tensor | None = None) -> Tensor:
         ee = batch.get(keys.STATE_RAW) if self.reads_raw_state else None
         feats = self.object_features(batch[keys.ENV_STATE].float(), ee, goal)  # (B, T, N, F)

@@ -108,6 +108,9 @@ class PolicyModule(L.LightningModule):
         policy: the :class:`upp.policy.Policy` (built by Hydra from ``conf/model``).
         optimizer: partial optimizer (``_partial_: true``), completed with the two param groups.
         scheduler: partial ``(optimizer, total_steps) -> LRScheduler`` or None.
+        lr: the base learning rate (the optimizer is called with it; the backbone gets
+            ``lr * backbone_lr_scale``).
+        total_steps: the schedule's length; None or <= 0: what the trainer will run.
         backbone_lr_scale: learning-rate factor of the image backbone (paper: 0.1).
         ema: ``{"enabled": bool, "max_decay": float}``.
         seed: base seed for deterministic validation noise.
@@ -120,6 +123,9 @@ class PolicyModule(L.LightningModule):
         policy: nn.Module,
         optimizer: Callable[..., torch.optim.Optimizer],
         scheduler: Callable[..., Any] | None = None,
+        *,
+        lr: float,
+        total_steps: int | None = None,
         backbone_lr_scale: float = 0.1,
         ema: dict[str, Any] | None = None,
         seed: int = 0,
@@ -128,6 +134,10 @@ class PolicyModule(L.LightningModule):
         super().__init__()
         if backbone_lr_scale < 0:
             raise ValueError(f"backbone_lr_scale must be >= 0, got {backbone_lr_scale}")
+        if not (isinstance(lr, int | float) and math.isfinite(lr) and lr > 0):
+            raise ValueError(f"optim.optimizer.lr must be a positive number, got {lr!r}")
+        self.lr = float(lr)
+        self.total_steps = None if total_steps is None or int(total_steps) <= 0 else int(total_steps)
         self.policy = policy
         self.optimizer_factory = optimizer
         self.scheduler_factory = scheduler
@@ -184,23 +194,19 @@ class PolicyModule(L.LightningModule):
     # ------------------------------------------------------------ optimizers
     def configure_optimizers(self) -> dict[str, Any]:
         groups = self.policy.param_groups()
-        base_lr = getattr(self.optimizer_factory, "keywords", {}).get("lr")
-        if base_lr is None:
-            raise ValueError("the optimizer config must set lr (it scales the backbone's learning rate)")
+        base_lr = self.lr
         param_groups = [{"params": [p for p in groups["rest"] if p.requires_grad], "name": "rest"}]
         backbone = [p for p in groups.get("backbone", []) if p.requires_grad]
         if backbone:
             param_groups.append(
                 {"params": backbone, "lr": base_lr * self.backbone_lr_scale, "name": "backbone"}
             )
-        optimizer = self.optimizer_factory(params=param_groups)
+        optimizer = self.optimizer_factory(params=param_groups, lr=base_lr)
         if self.scheduler_factory is None:
             return {"optimizer": optimizer}
         # The schedule's length comes from the config when it gives one (so a run resumed with a
         # different stopping point keeps its schedule), else from what the trainer will run.
-        total = getattr(self.scheduler_factory, "keywords", {}).get("total_steps")
-        if total is None or total <= 0:
-            total = max(1, int(self.trainer.estimated_stepping_batches))
+        total = self.total_steps or max(1, int(self.trainer.estimated_stepping_batches))
         scheduler = self.scheduler_factory(optimizer=optimizer, total_steps=int(total))
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}
 

@@ -42,10 +42,13 @@ def build_module(cfg: DictConfig, datamodule: L.LightningDataModule | None = Non
     if datamodule is not None:
         datamodule.setup("fit")
         policy.set_normalization(datamodule.stats)
+    scheduler = cfg.optim.get("scheduler")
     return PolicyModule(
         policy,
         optimizer=instantiate(cfg.optim.optimizer),
-        scheduler=instantiate(cfg.optim.scheduler) if cfg.optim.get("scheduler") is not None else None,
+        scheduler=instantiate(scheduler) if scheduler is not None else None,
+        lr=cfg.optim.optimizer.lr,
+        total_steps=scheduler.get("total_steps") if scheduler is not None else None,
         backbone_lr_scale=cfg.optim.backbone_lr_scale,
         ema=OmegaConf.to_container(cfg.optim.ema, resolve=True),
         seed=cfg.seed,

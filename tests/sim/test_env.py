@@ -188,6 +188,54 @@ def test_given_prompt_defines_the_task(env: PushEnv):
         _ = env.task
 
 
+def _block_pixel(env: PushEnv) -> tuple[float, float]:
+    """u1 on the block of ``push_scene`` (after a reset with it)."""
+    return tuple(env.table_camera.project(np.array([0.30, 0.0, 0.03])))
+
+
+def test_a_displacement_goal_off_the_image_never_reaches_the_env(env: PushEnv):
+    """Issue 18: u2 = (160, -200) on a 320x240 image used to put the goal metres off the table."""
+    env.reset(seed=0, options={"scene": push_scene()})
+    with pytest.raises(ValueError, match=r"u2=\(160.0, -200.0\) lies outside the 320x240 image"):
+        env.reset(
+            seed=0,
+            options={
+                "scene": push_scene(),
+                "prompt": Prompt("displacement", _block_pixel(env), (160.0, -200.0), (320, 240)),
+            },
+        )
+
+
+def test_a_displacement_goal_off_the_table_is_rejected(env: PushEnv):
+    env.reset(seed=0, options={"scene": push_scene()})
+    corner = (319.0, 1.0)  # the image's top-right corner looks past the table's near edge (x < -0.05 m)
+    prompt = Prompt("displacement", _block_pixel(env), corner, (320, 240))
+    with pytest.raises(
+        ValueError, match=r"u2=\(319.0, 1.0\) points at .* off the table top x in \[-0.05, 0.65\]"
+    ):
+        env.reset(seed=0, options={"scene": push_scene(), "prompt": prompt})
+    with pytest.raises(RuntimeError, match="reset"):
+        _ = env.task
+
+
+@pytest.mark.parametrize(
+    ("seed", "options", "match"),
+    [
+        (-1, None, "reset seed must be None or an integer >= 0, got -1"),
+        (2.5, None, "reset seed .* got 2.5"),
+        (True, None, "reset seed .* got True"),
+        ("3", None, "reset seed .* got '3'"),
+        (0, {"prompt_kind": "gpt"}, r"options\['prompt_kind'\] must be one of \['human', 'vlm'\], got 'gpt'"),
+        (0, {"prompt_kind": 1}, r"options\['prompt_kind'\]"),
+        (0, [("prompt_kind", "vlm")], "reset options must be a mapping"),
+        (0, {"prompt": (1.0, 2.0)}, r"options\['prompt'\] must be an upp.prompt.Prompt"),
+    ],
+)
+def test_bad_reset_arguments_name_the_argument(env: PushEnv, seed, options, match):
+    with pytest.raises(ValueError, match=match):
+        env.reset(seed=seed, options=options)
+
+
 def test_success_terminates_and_time_limit_truncates():
     env = PushEnv(EnvConfig(time_limit_s=0.5))
     try:

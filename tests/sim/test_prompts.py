@@ -70,3 +70,31 @@ def test_grouping_a_block_with_itself_is_an_error(env: PushEnv):
     u = (cols[0] + 0.5, rows[0] + 0.5)
     with pytest.raises(ValueError, match="other than the source"):
         resolve_prompt(Prompt("grouping", u, u, (320, 240)), seg, env.table_camera)
+
+
+def test_click_noise_never_carries_a_table_click_off_the_image(env: PushEnv):
+    """Issue 18: with ``env.prompt.noise_px=4`` the click on a goal near the image border fell off
+    the image and stopped the evaluation (table2/displacement_3, eval seed 23)."""
+    scene = scene_sampler("table2/displacement_3", EnvConfig(), "eval").sample(23)
+    noisy = PushEnv(EnvConfig(prompt=PromptSamplerConfig(noise_px=4)))
+    try:
+        _, info = noisy.reset(seed=23, options={"scene": scene})
+    finally:
+        noisy.close()
+    assert np.linalg.norm(np.subtract(info["task"].goal_xy_m, scene.task.goal_xy_m)) < 0.02
+    env.reset(seed=0)
+    cam, rng = env.table_camera, np.random.default_rng(0)
+    near_border = cam.pixel_to_table(np.array([2.0, 120.0]))
+    sampler = PromptSampler(PromptSamplerConfig(noise_px=50.0))
+    clicks = np.array([sampler.table_pixel(cam, near_border, rng) for _ in range(100)])
+    assert np.all((clicks >= 0) & (clicks <= [320, 240]))
+    assert np.any(clicks[:, 0] == 0.0)  # clipped, not redrawn
+    with pytest.raises(ValueError, match="outside the table camera's image"):
+        sampler.table_pixel(cam, cam.pixel_to_table(np.array([-5.0, 120.0])), rng)
+    refused = 0
+    for _ in range(20):  # clip=False (singulation: clipping would turn the direction) raises instead
+        try:
+            sampler.table_pixel(cam, near_border, rng, clip=False)
+        except ValueError:
+            refused += 1
+    assert refused > 0

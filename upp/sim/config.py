@@ -13,6 +13,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from upp import validate
 from upp.prompt import TASKS
 
 PROMPT_KINDS: tuple[str, ...] = ("human", "vlm")
@@ -44,7 +45,9 @@ def check_positive(owner: object, *names: str) -> None:
     """Reject non-positive (or non-finite) scalar fields of ``owner``."""
     for name in names:
         value = getattr(owner, name)
-        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+        if isinstance(value, bool) or not (
+            isinstance(value, int | float) and math.isfinite(value) and value > 0
+        ):
             raise ValueError(f"{type(owner).__name__}.{name} must be a positive number, got {value!r}")
 
 
@@ -193,9 +196,11 @@ class PromptSamplerConfig:
     """How prompts are sampled from a scene's true-state task (see ``upp.sim.prompts``).
 
     ``kind``: ``"human"`` clicks near the object's visible centroid with Gaussian noise of
-    ``noise_px`` (operators click near the centre); ``"vlm"`` picks any visible pixel of the
-    object uniformly (the paper saw VLM points land anywhere on the object, edges included).
-    Displacement u2 is the goal's projection with the same Gaussian noise for both kinds;
+    ``noise_px`` (a standard deviation in pixels, >= 0; operators click near the centre);
+    ``"vlm"`` picks any visible pixel of the object uniformly (the paper saw VLM points land
+    anywhere on the object, edges included). Clicks always land on the image (see
+    ``upp.sim.prompts.PromptSampler``). Displacement u2 is the goal's projection with the same
+    Gaussian noise for both kinds;
     singulation u2 is the table point ``singulation_length_m`` from Pos(u1) along the push
     direction. ``min_visible_px``: fewer visible pixels of a prompted object is an error.
     """
@@ -206,11 +211,17 @@ class PromptSamplerConfig:
     min_visible_px: int = 12
 
     def __post_init__(self) -> None:
-        if self.kind not in PROMPT_KINDS:
-            raise ValueError(f"prompt kind must be one of {list(PROMPT_KINDS)}, got {self.kind!r}")
-        if not (math.isfinite(self.noise_px) and self.noise_px >= 0.0):
-            raise ValueError(f"PromptSamplerConfig.noise_px must be >= 0, got {self.noise_px!r}")
-        check_positive(self, "singulation_length_m", "min_visible_px")
+        if not isinstance(self.kind, str) or self.kind not in PROMPT_KINDS:
+            raise ValueError(f"env.prompt.kind must be one of {list(PROMPT_KINDS)}, got {self.kind!r}")
+        for name, value in (
+            ("noise_px", validate.number("env.prompt.noise_px", self.noise_px, 0.0)),
+            (
+                "singulation_length_m",
+                validate.number("env.prompt.singulation_length_m", self.singulation_length_m, positive=True),
+            ),
+            ("min_visible_px", validate.integer("env.prompt.min_visible_px", self.min_visible_px, 1)),
+        ):
+            object.__setattr__(self, name, value)
 
 
 @dataclass(frozen=True)

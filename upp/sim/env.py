@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import replace
+from numbers import Integral
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -19,7 +20,7 @@ import numpy as np
 from upp import keys
 from upp.prompt import Prompt
 from upp.sim.camera import Intrinsics, PinholeCamera
-from upp.sim.config import CameraConfig, EnvConfig
+from upp.sim.config import PROMPT_KINDS, CameraConfig, EnvConfig
 from upp.sim.geometry import heading_of_axis, normalize_quat, quat_to_mat, wrap_angle, yaw_quat
 from upp.sim.oracles import obj_oracle, pos_oracle
 from upp.sim.predicates import GoalResult, ObjectState, evaluate_goal, object_flags, poses_from_bodies
@@ -40,6 +41,24 @@ SETTLE_S = 0.1
 """Physics time run at reset, gripper still, so objects settle before I0 is taken."""
 POS_TOL_M = 1e-4
 ANGLE_TOL_RAD = 1e-3
+
+
+def _reset_options(seed: Any, options: Any) -> dict[str, Any]:
+    """``options`` as a dict, after checking them and ``seed`` (ValueError naming the bad one)."""
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, Integral) or seed < 0):
+        raise ValueError(f"reset seed must be None or an integer >= 0, got {seed!r}")
+    if options is not None and not isinstance(options, Mapping):
+        raise ValueError(f"reset options must be a mapping (or None), got {type(options).__name__}")
+    options = dict(options or {})
+    unknown = set(options) - set(RESET_OPTIONS)
+    if unknown:
+        raise ValueError(
+            f"unknown reset options {sorted(unknown, key=repr)}; expected a subset of {list(RESET_OPTIONS)}"
+        )
+    kind = options.get("prompt_kind")
+    if kind is not None and (not isinstance(kind, str) or kind not in PROMPT_KINDS):
+        raise ValueError(f"options['prompt_kind'] must be one of {list(PROMPT_KINDS)}, got {kind!r}")
+    return options
 
 
 class PushEnv(gym.Env):
@@ -83,14 +102,9 @@ class PushEnv(gym.Env):
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Start an episode: sample (or take) a scene, settle it, take I0, sample (or take) the
         prompt and resolve the episode's task from it with the oracles."""
+        options = _reset_options(seed, options)
         super().reset(seed=seed)
         self._done, self._ready = True, False  # until this reset completes
-        options = dict(options or {})
-        unknown = set(options) - set(RESET_OPTIONS)
-        if unknown:
-            raise ValueError(
-                f"unknown reset options {sorted(unknown)}; expected a subset of {list(RESET_OPTIONS)}"
-            )
         scene_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
         scene = options.get("scene")
         if scene is None:
@@ -105,7 +119,7 @@ class PushEnv(gym.Env):
 
         prompt = options.get("prompt")
         if prompt is None:
-            kind = options.get("prompt_kind", self.config.prompt.kind)
+            kind = options.get("prompt_kind") or self.config.prompt.kind
             sampler = PromptSampler(replace(self.config.prompt, kind=kind))
             rng = np.random.default_rng(np.random.SeedSequence([scene_seed, 0x9E3779B9]))
             prompt = sampler.sample(scene.task, self._seg0, self._table_cam, rng)
@@ -113,10 +127,25 @@ class PushEnv(gym.Env):
             raise ValueError(f"options['prompt'] must be an upp.prompt.Prompt, got {type(prompt).__name__}")
         self._prompt = prompt
         self._task = resolve_prompt(prompt, self._seg0, self._table_cam)
+        self._check_goal_on_table(prompt, self._task)
         self._tick = 0
         self._max_ticks = self.config.max_ticks_for(self._task.task)
         self._done, self._ready = False, True
         return self.observe(), self._info()
+
+    def _check_goal_on_table(self, prompt: Prompt, task: TaskSpec) -> None:
+        """A displacement goal Pos(u2) must lie on the table top (``table_x_m`` x ``table_y_m``;
+        an object pushed beyond it falls off). A goal on the table but beyond the workspace is
+        accepted: the gripper, kept in the workspace, pushes objects a little past its border."""
+        if task.task != "displacement":
+            return
+        (x0, x1), (y0, y1) = self.config.table_x_m, self.config.table_y_m
+        x, y = task.goal_xy_m
+        if not (x0 <= x <= x1 and y0 <= y <= y1):
+            raise ValueError(
+                f"displacement prompt u2={prompt.u2} points at the table-plane point ({x:.3f}, {y:.3f}) m, "
+                f"off the table top x in [{x0}, {x1}] m, y in [{y0}, {y1}] m"
+            )
 
     def _load(self, scene: SceneSpec) -> None:
         if self._renderer is not None:

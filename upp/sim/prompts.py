@@ -30,7 +30,13 @@ def _check_image(prompt_size: tuple[int, int], segmentation: np.ndarray) -> None
 
 
 class PromptSampler:
-    """Samples prompts from a ``TaskSpec`` and the segmentation of I0 (see ``PromptSamplerConfig``)."""
+    """Samples prompts from a ``TaskSpec`` and the segmentation of I0 (see ``PromptSamplerConfig``).
+
+    Every pixel it returns lies on the image: a human click on an object is redrawn until it lands
+    on the object (then the object's pixel nearest its centroid), a VLM click is on the object by
+    construction, a displacement goal click is clipped to the image (``table_pixel``) and a
+    singulation direction click is moved nearer u1 until it lands on the image.
+    """
 
     def __init__(self, cfg: PromptSamplerConfig | None = None) -> None:
         self.cfg = cfg or PromptSamplerConfig()
@@ -60,12 +66,22 @@ class PromptSampler:
         return (float(cols[k] + 0.5), float(rows[k] + 0.5))
 
     def table_pixel(
-        self, camera: PinholeCamera, xy_m: np.ndarray, rng: np.random.Generator
+        self, camera: PinholeCamera, xy_m: np.ndarray, rng: np.random.Generator, clip: bool = True
     ) -> tuple[float, float]:
-        """A click on the table point ``xy_m``: its projection with Gaussian noise, kept in the image."""
-        u = camera.project(np.array([xy_m[0], xy_m[1], 0.0])) + rng.normal(0.0, self.cfg.noise_px, size=2)
+        """A click on the table point ``xy_m``: its projection plus Gaussian noise of ``noise_px``.
+
+        A click the noise carries off the image is clipped back onto its border (the noise models
+        the operator's aim, not a click beside the image); with ``clip=False``, or when the
+        projection is off the image too, it is a ValueError.
+        """
+        projection = camera.project(np.array([xy_m[0], xy_m[1], 0.0]))
+        u = projection + rng.normal(0.0, self.cfg.noise_px, size=2)
         if not camera.in_image(u):
-            raise ValueError(f"table point {np.round(xy_m, 4).tolist()} is outside the table camera's image")
+            if not (clip and camera.in_image(projection)):
+                raise ValueError(
+                    f"table point {np.round(xy_m, 4).tolist()} is outside the table camera's image"
+                )
+            u = np.clip(u, 0.0, camera.image_size)
         return (float(u[0]), float(u[1]))
 
     def sample(
@@ -84,17 +100,27 @@ class PromptSampler:
     def _direction_pixel(
         self, camera: PinholeCamera, u1: tuple[float, float], direction: np.ndarray, rng: np.random.Generator
     ) -> tuple[float, float]:
-        """u2 such that Pos(u2) - Pos(u1) points along ``direction``, shortened to stay in the image."""
+        """u2 such that Pos(u2) - Pos(u1) points along ``direction``, shortened to stay in the image
+        (not clipped: clipping would turn the direction)."""
         start = pos_oracle(camera, u1)
         length = self.cfg.singulation_length_m
         while length >= _MIN_SINGULATION_LENGTH_M:
             try:
-                return self.table_pixel(camera, start + length * direction, rng)
+                return self.table_pixel(camera, start + length * direction, rng, clip=False)
             except ValueError:
                 length /= 2.0
         raise ValueError(
             f"no push direction pixel for direction {direction.tolist()} from {u1} inside the image"
         )
+
+
+def _table_point(camera: PinholeCamera, prompt: Prompt, name: str) -> np.ndarray:
+    """``Pos(I0, u)`` of the prompt's pixel ``name``, with an error naming it when its ray misses the table."""
+    u = getattr(prompt, name)
+    try:
+        return pos_oracle(camera, u)
+    except ValueError as err:
+        raise ValueError(f"prompt {name}={u} shows no table point: {err}") from err
 
 
 def resolve_prompt(prompt: Prompt, segmentation: np.ndarray, camera: PinholeCamera) -> TaskSpec:
@@ -110,7 +136,7 @@ def resolve_prompt(prompt: Prompt, segmentation: np.ndarray, camera: PinholeCame
     if src is None:
         raise ValueError(f"prompt u1={prompt.u1} shows no object in the initial table image")
     if prompt.task == "displacement":
-        return TaskSpec("displacement", src, goal_xy_m=tuple(pos_oracle(camera, prompt.u2)))
+        return TaskSpec("displacement", src, goal_xy_m=tuple(_table_point(camera, prompt, "u2")))
     if prompt.task == "grouping":
         tgt = obj_oracle(seg, prompt.u2)
         if tgt is None or tgt == src:
@@ -118,5 +144,5 @@ def resolve_prompt(prompt: Prompt, segmentation: np.ndarray, camera: PinholeCame
                 f"grouping prompt u2={prompt.u2} must show an object other than the source {src}, got {tgt}"
             )
         return TaskSpec("grouping", src, target_index=tgt)
-    d = pos_oracle(camera, prompt.u2) - pos_oracle(camera, prompt.u1)
+    d = _table_point(camera, prompt, "u2") - _table_point(camera, prompt, "u1")
     return TaskSpec("singulation", src, direction_xy=tuple(d))

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from hydra.errors import InstantiationException
 from hydra.utils import get_class, instantiate
 from omegaconf import DictConfig, OmegaConf
 
@@ -110,3 +111,79 @@ def test_upp_train_cfg_job_prints_the_composed_config():
     cfg = OmegaConf.create(out.stdout)
     assert cfg.shape.horizon == 16 and cfg.shape.n_obs_steps == 2
     assert "_target_" in cfg.model and "_target_" in cfg.data
+
+
+# ---------------------------------------------------------------- typed values name their key (issue 18)
+def _instantiate_error(node: DictConfig) -> BaseException:
+    """The error behind Hydra's InstantiationException when ``node`` is instantiated."""
+    with pytest.raises(InstantiationException) as info:
+        instantiate(node)
+    return info.value.__cause__
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("data.batch_size=abc", "data.batch_size must be an integer >= 1, got 'abc'"),
+        ("data.batch_size=2.5", "data.batch_size must be an integer >= 1, got 2.5"),
+        ("data.batch_size=true", "data.batch_size must be an integer >= 1, got True"),
+        ("data.batch_size=0", "data.batch_size must be an integer >= 1, got 0"),
+        ("data.root=null", "data.root must be a dataset folder, got None"),
+        ("data.num_workers=-1", "data.num_workers must be an integer >= 0, got -1"),
+        ("data.val_fraction=1.0", "data.val_fraction must be a finite number >= 0.0 and < 1.0, got 1.0"),
+        ("data.val_fraction=abc", "data.val_fraction must be a finite number >= 0.0 and < 1.0, got 'abc'"),
+    ],
+)
+def test_bad_training_data_values_name_the_key(override: str, message: str, tmp_path: Path):
+    cfg = compose_config("train", ["data=lerobot", override], output_dir=tmp_path)
+    err = _instantiate_error(cfg.data)
+    assert isinstance(err, ValueError) and str(err) == message
+
+
+def test_bad_synthetic_data_values_name_the_key(tmp_path: Path):
+    cfg = compose_config("train", ["data=synthetic", "data.batch_size=abc"], output_dir=tmp_path)
+    assert str(_instantiate_error(cfg.data)) == "data.batch_size must be an integer >= 1, got 'abc'"
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("n_envs=0", "n_envs must be an integer >= 1, got 0"),
+        ("n_envs=abc", "n_envs must be an integer >= 1, got 'abc'"),
+        ("n_envs=1.5", "n_envs must be an integer >= 1, got 1.5"),
+        ("videos_per_setting=-1", "videos_per_setting must be an integer >= 0, got -1"),
+        ("seed_offset=0.5", "seed_offset must be an integer >= 0, got 0.5"),
+        ("suite.episodes_per_setting=0", "suite.episodes_per_setting must be an integer >= 1, got 0"),
+        ("n_action_steps=0", "n_action_steps must be an integer >= 1, got 0"),
+        ("cfg_scale=abc", "cfg_scale must be a finite number, got 'abc'"),
+    ],
+)
+def test_bad_evaluation_values_name_the_key_before_loading(override: str, message: str, tmp_path: Path):
+    """``n_envs=0`` used to become 1 silently; checked before the (here missing) checkpoint is read."""
+    from upp.eval.run import evaluate
+
+    cfg = compose_config("eval", ["checkpoint=/no/such.ckpt", override], output_dir=tmp_path)
+    with pytest.raises(ValueError) as info:
+        evaluate(cfg)
+    assert str(info.value) == message
+
+
+def test_env_prompt_noise_px_takes_a_number_and_names_itself_otherwise(tmp_path: Path):
+    cfg = compose_config("eval", ["checkpoint=x", "env.prompt.noise_px=4"], output_dir=tmp_path)
+    assert instantiate(cfg.env).prompt.noise_px == 4.0
+    cfg = compose_config("eval", ["checkpoint=x", "env.prompt.noise_px=[4,4]"], output_dir=tmp_path)
+    assert str(_instantiate_error(cfg.env.prompt)) == (
+        "env.prompt.noise_px must be a finite number >= 0.0, got [4, 4]"
+    )
+
+
+@pytest.mark.parametrize("workers", ["1.5", "abc", "-1"])
+def test_bad_collection_workers_name_the_key(workers: str, tmp_path: Path):
+    from upp.data.collect import collect
+
+    cfg = compose_config(
+        "collect", [f"output_dir={tmp_path / 'ds'}", f"workers={workers}"], output_dir=tmp_path
+    )
+    with pytest.raises(ValueError, match=r"^workers must be an integer >= 0, got "):
+        collect(cfg)
+    assert not (tmp_path / "ds").exists()

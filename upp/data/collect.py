@@ -41,7 +41,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from upp import keys
+from upp import keys, validate
 from upp.fileio import atomic_write_text
 from upp.prompt import TASKS
 
@@ -227,16 +227,13 @@ def collect(cfg: DictConfig) -> dict[str, Any]:
     from upp.data.episode import Episode, push_features
     from upp.data.writer import LeRobotWriter
 
+    workers = validate.integer("workers", cfg.workers, 0)  # 0: in this process
+    validate.integer("seed_offset", cfg.seed_offset, 0)
+    max_factor = validate.number("max_attempts_factor", cfg.max_attempts_factor, 1.0)
     env_config = instantiate(cfg.env)
     expert_config = instantiate(cfg.expert)
     video = instantiate(cfg.video)
     plans = skill_plans(cfg.collect)
-    workers = int(cfg.workers)
-    if workers < 0:
-        raise ValueError(f"workers must be >= 0 (0 = in this process), got {workers}")
-    max_factor = float(cfg.max_attempts_factor)
-    if not max_factor >= 1.0:
-        raise ValueError(f"max_attempts_factor must be >= 1, got {max_factor}")
     root = Path(str(cfg.output_dir)).expanduser()
     if not root.is_absolute():
         raise ValueError(f"output_dir must be an absolute path (Hydra changes the cwd), got {root}")

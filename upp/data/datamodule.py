@@ -25,6 +25,7 @@ from torch.utils.data import ConcatDataset, DataLoader, Dataset
 
 from upp import keys
 from upp.data.cache import FrameCache
+from upp.data.checks import check_data_args
 from upp.data.reader import LeRobotReader
 from upp.data.sampler import EpochShuffleSampler, loader_generator
 from upp.data.synthetic import resolve_tasks
@@ -103,8 +104,17 @@ class PushDataModule(L.LightningDataModule):
         extra_roots: Sequence[str | Path] = (),
     ) -> None:
         super().__init__()
-        if batch_size < 1 or num_workers < 0:
-            raise ValueError(f"batch_size must be >= 1 and num_workers >= 0, got {batch_size}, {num_workers}")
+        check_data_args(
+            root=root,
+            val_fraction=val_fraction,
+            batch_size=batch_size,
+            num_workers=num_workers,
+            n_obs_steps=n_obs_steps,
+            horizon=horizon,
+            image_height=image_height,
+            image_width=image_width,
+            seed=seed,
+        )
         self.root = Path(root)
         self.tasks = resolve_tasks(tasks)
         self.val_fraction = float(val_fraction)

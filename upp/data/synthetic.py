@@ -14,6 +14,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from upp import keys
+from upp.data.checks import check_data_args
 from upp.data.sampler import EpochShuffleSampler, loader_generator
 from upp.normalize import relative_to_state, summary_stats
 from upp.prompt import TASKS, Prompt, task_index
@@ -135,6 +136,17 @@ class SyntheticDataModule(L.LightningDataModule):
         tasks: str | list[str] = "all",
     ) -> None:
         super().__init__()
+        check_data_args(
+            n_obs_steps=n_obs_steps,
+            horizon=horizon,
+            image_height=image_height,
+            image_width=image_width,
+            train_size=train_size,
+            val_size=val_size,
+            batch_size=batch_size,
+            num_workers=num_workers,
+            seed=seed,
+        )
         shape = dict(
             n_obs_steps=n_obs_steps,
             horizon=horizon,

@@ -18,7 +18,7 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
-from upp import keys
+from upp import keys, validate
 from upp.eval.agent import ChunkFn, PolicyAgent
 from upp.eval.episodes import EpisodeSpec, EvalEnv
 from upp.eval.metrics import markdown_table, summarize
@@ -136,9 +136,9 @@ def suite_episodes(
     suite: Mapping[str, Any], prompt_kind: str, videos_per_setting: int, seed_offset: int = 0
 ) -> list[EpisodeSpec]:
     """The suite's episodes: ``episodes_per_setting`` evaluation seeds for every setting."""
-    n = int(suite["episodes_per_setting"])
-    if n <= 0:
-        raise ValueError(f"suite {suite.get('name')!r}: episodes_per_setting must be positive, got {n}")
+    n = validate.integer("suite.episodes_per_setting", suite["episodes_per_setting"], 1)
+    validate.integer("videos_per_setting", videos_per_setting, 0)
+    validate.integer("seed_offset", seed_offset, 0)
     return [
         EpisodeSpec(setting, seed_offset + i, prompt_kind, record_video=i < videos_per_setting, group=group)
         for group, setting in suite["settings"].items()
@@ -174,7 +174,7 @@ def rollout_suite(
     make_env: Callable[[], EvalEnv] = functools.partial(
         make_eval_env, env_config, policy.conditioning, str(video_dir) if video_dir else None
     )
-    n_envs = max(1, min(n_envs, len(episodes)))
+    n_envs = min(validate.integer("n_envs", n_envs, 1), len(episodes))  # no idle env processes
     envs = make_vector_env(make_env, n_envs)
     try:
         agent = PolicyAgent(
@@ -191,8 +191,32 @@ def rollout_suite(
     return summarize(records, key="group"), records
 
 
+EVAL_INT_KEYS: dict[str, tuple[int, bool]] = {
+    "n_envs": (1, False),
+    "videos_per_setting": (0, False),
+    "seed_offset": (0, False),
+    "noise_seed": (0, False),
+    "torch_threads": (0, True),
+    "num_inference_steps": (1, True),
+    "n_action_steps": (1, True),
+}
+"""Integer keys of ``conf/eval.yaml``: (smallest value, whether null is allowed)."""
+
+
+def check_eval_config(cfg: Mapping[str, Any]) -> None:
+    """Typed checks of ``conf/eval.yaml`` before anything is loaded; errors name the key."""
+    for key, (minimum, nullable) in EVAL_INT_KEYS.items():
+        value = cfg.get(key)
+        if not (nullable and value is None):
+            validate.integer(key, value, minimum)
+    if cfg.get("cfg_scale") is not None:
+        validate.number("cfg_scale", cfg.get("cfg_scale"))
+    validate.integer("suite.episodes_per_setting", cfg["suite"]["episodes_per_setting"], 1)
+
+
 def evaluate(cfg: DictConfig) -> dict[str, Any]:
     """Evaluate ``cfg.checkpoint`` on ``cfg.suite``; writes eval_<suite>.json/.md to the run dir."""
+    check_eval_config(cfg)
     t0 = time.time()
     if cfg.get("torch_threads"):
         torch.set_num_threads(int(cfg.torch_threads))

@@ -64,7 +64,11 @@ def _image_size(value: Any) -> tuple[int, int]:
 
 def _pixel(name: str, value: Any, size: tuple[int, int]) -> Pixel:
     """``value`` as a finite (x, y) in ``[0, W] x [0, H]`` of an image of ``size``."""
-    x, y = (float(v) for v in _pair(name, value, Real, "two pixel coordinates (x, y)"))
+    pair = _pair(name, value, Real, "two pixel coordinates (x, y)")
+    try:
+        x, y = float(pair[0]), float(pair[1])
+    except OverflowError:  # an int too large for a float
+        x = y = math.inf
     if not (math.isfinite(x) and math.isfinite(y)):
         raise ValueError(f"{name} must be two finite pixel coordinates, got {value!r}")
     w, h = size

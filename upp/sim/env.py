@@ -43,8 +43,9 @@ POS_TOL_M = 1e-4
 ANGLE_TOL_RAD = 1e-3
 
 
-def _reset_options(seed: Any, options: Any) -> dict[str, Any]:
-    """``options`` as a dict, after checking them and ``seed`` (ValueError naming the bad one)."""
+def _reset_args(seed: Any, options: Any) -> tuple[int | None, dict[str, Any]]:
+    """``(seed, options)`` checked (ValueError naming the bad one): the seed a Python int (numpy
+    ints included) or None, the options a dict."""
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, Integral) or seed < 0):
         raise ValueError(f"reset seed must be None or an integer >= 0, got {seed!r}")
     if options is not None and not isinstance(options, Mapping):
@@ -58,7 +59,7 @@ def _reset_options(seed: Any, options: Any) -> dict[str, Any]:
     kind = options.get("prompt_kind")
     if kind is not None and (not isinstance(kind, str) or kind not in PROMPT_KINDS):
         raise ValueError(f"options['prompt_kind'] must be one of {list(PROMPT_KINDS)}, got {kind!r}")
-    return options
+    return (None if seed is None else int(seed)), options
 
 
 class PushEnv(gym.Env):
@@ -102,10 +103,10 @@ class PushEnv(gym.Env):
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Start an episode: sample (or take) a scene, settle it, take I0, sample (or take) the
         prompt and resolve the episode's task from it with the oracles."""
-        options = _reset_options(seed, options)
+        self._done, self._ready = True, False  # until this reset completes (a refused one ends the last)
+        seed, options = _reset_args(seed, options)
         super().reset(seed=seed)
-        self._done, self._ready = True, False  # until this reset completes
-        scene_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
+        scene_seed = seed if seed is not None else int(self.np_random.integers(2**31 - 1))
         scene = options.get("scene")
         if scene is None:
             scene = self._sampler.sample(scene_seed)

@@ -60,7 +60,9 @@ Environment (``upp.sim.env``)::
         task is resolved from the prompt with the oracles on I0 (paper, Sec. III-B):
         source = Obj(I0, u1); displacement goal = Pos(I0, u2); grouping target = Obj(I0, u2);
         singulation direction = unit(Pos(I0, u2) - Pos(I0, u1)). A prompt whose u1 (or grouping
-        u2) shows no object, or whose image_size is not (W, H), raises ValueError.
+        u2) shows no object, whose displacement goal Pos(I0, u2) is off the table top, or whose
+        image_size is not (W, H), raises ValueError; so do a seed that is not None or an int >= 0,
+        an unknown option and an option of the wrong type. A refused reset ends the last episode.
     obs, reward, terminated, truncated, info = env.step(action)      # one 10 Hz tick, renders
     state, reward, terminated, truncated, info = env.step_state(action)  # same physics, no render;
                                                                      # state = measured EE pose (7,) float32

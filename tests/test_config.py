@@ -35,6 +35,7 @@ GROUP_ROOTS = {
     "env": "train",
     "collect": "collect",
     "eval/suite": "eval",
+    "guard": "eval",
 }
 # Groups placed at another package than their path in their root's defaults list.
 PACKAGES = {"eval/suite": "suite"}

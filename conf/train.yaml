@@ -27,7 +27,7 @@ torch_threads: null
 # Metric that checkpointing and early stopping watch; named once here, interpolated elsewhere.
 monitor: val/loss
 
-# Time and image shapes shared by data and model (DESIGN.md: T_obs=2, T_pred=16, T_exec=8, 320x240).
+# Time and image shapes shared by data and model (T_obs=2, T_pred=16, T_exec=8, 320x240; docs/conventions.md).
 shape:
   n_obs_steps: 2
   horizon: 16

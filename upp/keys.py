@@ -1,7 +1,7 @@
 """Names and shapes shared by the simulator, the dataset, the policy and the export.
 
 One place for the keys so that env observations, dataset columns and training batches agree
-(they are the LeRobot v3 feature keys of DESIGN.md).
+(they are the LeRobot v3 feature keys of docs/conventions.md, Dataset).
 
 Environment observation (``PushEnv.reset/step``), one time step, numpy:
     IMAGE_TABLE  (H, W, 3) uint8        table camera (default 240 x 320)

@@ -1,6 +1,6 @@
 """Visual prompts: a task specifier plus two pixels clicked on the table-camera image.
 
-The goal vector (length 8, the network's view of a prompt) is fixed by DESIGN.md:
+The goal vector (length 8, the network's view of a prompt) is fixed in docs/conventions.md (Goal vector):
 
     [onehot(null, displacement, grouping, singulation) | u1 / (W, H) | second]
 
@@ -66,7 +66,7 @@ class Prompt:
         return math.hypot(float(self.u2[0]) - float(self.u1[0]), float(self.u2[1]) - float(self.u1[1]))
 
     def goal_vector(self) -> np.ndarray:
-        """The 8-D goal vector of DESIGN.md (float32)."""
+        """The 8-D goal vector of docs/conventions.md, Goal vector (float32)."""
         w, h = (float(s) for s in self.image_size)
         g = np.zeros(GOAL_DIM, dtype=np.float32)
         g[1 + task_index(self.task)] = 1.0

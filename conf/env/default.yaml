@@ -1,4 +1,4 @@
-# PushEnv configuration (upp.sim.config.EnvConfig); the reference rig of DESIGN.md.
+# PushEnv configuration (upp.sim.config.EnvConfig); the reference rig of docs/conventions.md.
 # Build with: PushEnv(hydra.utils.instantiate(cfg.env)). Scene presets: upp.sim.scenes.preset_names().
 _target_: upp.sim.config.EnvConfig
 image_width_px: 320

@@ -1,5 +1,5 @@
-"""Flow-matching conventions (DESIGN.md): tau=0 noise, tau=1 data, linear path, target A1 - A0,
-forward Euler over the left ends of K equal steps."""
+"""Flow-matching conventions (docs/conventions.md, Flow time): tau=0 noise, tau=1 data, linear path,
+target A1 - A0, forward Euler over the left ends of K equal steps."""
 
 from __future__ import annotations
 

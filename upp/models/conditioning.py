@@ -5,7 +5,7 @@ A conditioner maps the batch's goal input to a goal feature ``g`` of ``dim`` num
 feeds that *same* ``g`` to every place the goal enters the network (each observation token and the
 denoiser's AdaLN), so replacing the input by its null value here replaces it everywhere.
 
-Null goals (DESIGN.md, paper): prompt -> the null goal vector (one-hot ``null``, zeros elsewhere);
+Null goals (docs/conventions.md): prompt -> the null goal vector (one-hot ``null``, zeros elsewhere);
 goal image -> an all-zero image through the shared image encoder.
 """
 
@@ -58,7 +58,7 @@ class GoalConditioner(nn.Module):
 
 
 class PromptConditioner(GoalConditioner):
-    """The 8-D prompt goal vector of DESIGN.md, used as is (``dim == 8``)."""
+    """The 8-D prompt goal vector (docs/conventions.md, Goal vector), used as is (``dim == 8``)."""
 
     name = "prompt"
     input_keys = (keys.GOAL,)

@@ -1,4 +1,4 @@
-"""Classifier-free guidance (Ho & Salimans), DESIGN.md convention:
+"""Classifier-free guidance (Ho & Salimans), the convention of docs/conventions.md:
 
     v = gamma * v(g) + (1 - gamma) * v(null);   gamma = 1 is the plain conditional field.
 

@@ -1,6 +1,6 @@
 """Conditional flow matching with the linear (rectified / OT) path, and a forward Euler solver.
 
-Convention (DESIGN.md, paper eq. 3-4), stated once here:
+Convention (docs/conventions.md, Flow time; paper eq. 3-4), stated once here:
     tau = 0 is noise, tau = 1 is data;  A_tau = tau * A1 + (1 - tau) * A0;  target dA/dtau = A1 - A0;
     sampling integrates dA/dtau = v(A, tau) forward from tau = 0 to 1 with K Euler steps
     (paper K = 5), evaluating v at the left end tau_k = k / K of each step.

@@ -1,6 +1,6 @@
 """Configuration dataclasses of the pushing simulator (built by Hydra from ``conf/env/*.yaml``).
 
-Every field has a documented default taken from DESIGN.md's reference rig (the authors' OM-Y
+Every field has a documented default taken from the reference rig of docs/conventions.md (the authors' OM-Y
 setup) or from the paper. ``__post_init__`` turns Hydra's list containers into tuples and
 rejects out-of-range values with a message naming the field, so a bad override fails at
 construction rather than as a NaN mid-episode.
@@ -54,7 +54,7 @@ class CameraConfig:
     pose given by a position, a point it looks at and an up hint, in the frame it is attached to
     (``"world"`` for the table camera, ``"ee"`` for the wrist camera).
 
-    Defaults: the table camera of DESIGN.md (a RealSense D435 colour stream, 640x480,
+    Defaults: the table camera of docs/conventions.md, Reference rig (a RealSense D435 colour stream, 640x480,
     fx = fy = 617 px, c = (325, 246) px, on the far table corner looking back at the workspace,
     about 38 degrees from vertical).
     """
@@ -79,12 +79,12 @@ class CameraConfig:
 
 
 def wrist_camera_config() -> CameraConfig:
-    """The wrist camera of DESIGN.md: a RealSense D405 (fx = fy = 434 px at 640x480, i.e. about
+    """The rig's wrist camera (docs/conventions.md): a RealSense D405 (fx = fy = 434 px at 640x480, i.e. about
     58 x 73 degrees), about 0.15 m above the fingertips and 0.07 m to the +x side of the tool
     axis, looking along the tool (straight down), image top towards +x so that the fingertips
     appear at the bottom centre of the image.
 
-    DESIGN.md gives the offset as (0.00, 0.15, 0.07) m in the OM-Y tool frame, whose y axis runs
+    The rig gives the offset as (0.00, 0.15, 0.07) m in the OM-Y tool frame, whose y axis runs
     along the tool; here it is expressed in upp's EE frame (z up), see ``upp.sim``.
     """
     return CameraConfig(
@@ -215,7 +215,7 @@ class PromptSamplerConfig:
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """Everything ``PushEnv`` needs. Defaults follow DESIGN.md's reference rig and the paper.
+    """Everything ``PushEnv`` needs. Defaults follow the reference rig (docs/conventions.md) and the paper.
 
     - Images: ``image_width_px`` x ``image_height_px`` = 320 x 240 for both cameras.
     - Workspace x 0.15-0.45 m, y -0.30-0.30 m (where teleoperation kept the tool); the table top

@@ -1,6 +1,6 @@
 """Planar geometry helpers: yaw quaternions, angle wrapping, cuboid footprints and their overlap.
 
-Quaternions are ``[w, x, y, z]`` (w first), as in MuJoCo and DESIGN.md.
+Quaternions are ``[w, x, y, z]`` (w first), as in MuJoCo and docs/conventions.md (Frames).
 """
 
 from __future__ import annotations

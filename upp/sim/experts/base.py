@@ -21,7 +21,7 @@ room behind the block), the skill may offer an alternative, and otherwise the bl
 few centimetres the most useful reachable way (towards the workspace centre near its edge).
 
 All motion goes through :class:`~upp.sim.experts.motion.SmoothTracker` (bounded speed and
-acceleration), and the action is the 7-D EE pose of DESIGN.md at a fixed height, yaw only.
+acceleration), and the action is the 7-D EE pose of docs/conventions.md (Frames) at a fixed height, yaw only.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The embedded default job, on CPU: collect a small demonstration dataset with the scripted
 # experts, train the `cpu` preset on it, evaluate it on the Table I suite and print the table.
-# 19 min 51 s on 2 CPU cores here (collect 4.5, train 11, evaluate 4; 23 min 25 s with another
-# training running beside it). Outputs go to outputs/quickstart/.
+# ~20-35 min on 2 CPU cores, depending on the CPU (measured runs: docs/results.md, Timing).
+# Outputs go to outputs/quickstart/.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 BIN=${UPP_BIN:-.venv/bin}

@@ -2,7 +2,7 @@
 # run with: upp-train experiment=cpu data.root=outputs/datasets/small  (add 'data.extra_roots=[...]' for takeover rounds)
 # The CPU preset: object poses as one flat token per step with their offsets from the EE and from the
 # back-projected prompt points (upp.models.object_encoder) + prompt, chunk-relative actions, a
-# 4 x 128 DiT, at 96 x 128 images for the rollout videos. See README "Measured here" for the measurements behind it.
+# 4 x 128 DiT, at 96 x 128 images for the rollout videos. Its figures and history: docs/results.md.
 defaults:
   - override /data: lerobot
   - override /model/encoder: objects
@@ -24,7 +24,7 @@ data:
   num_workers: 0
 model:
   # Positions relative to the current EE position: absolute poses let the model copy the current
-  # pose (expert commands sit ~7 mm from it); measured better on Table I (README).
+  # pose, as expert commands sit millimetres from it.
   action_frame: relative
   denoiser:
     hidden_dim: 128
@@ -48,10 +48,8 @@ optim:
   scheduler:
     warmup_steps: 200
 trainer:
-  # 36k steps: ~70 min at ~550 samples/s on one core (the issue's "about an hour"). Measured on Table I
-  # (README): 550 demos 10 / 0 / 28 at 6k, 28 / 12 / 34 at 18k; 550 + 2 x 300 takeover demos
-  # 36 / 20 / 62 at 18k; over 100 episodes (noise_seed=0) 31 / 17 / 55 at 18k and 48 / 31 / 71 at 36k.
-  # The quickstart trains 6k (its 30 min budget).
+  # 36k steps (~70 min on one core, the issue's "about an hour"): closed-loop success kept rising
+  # with steps while the validation loss did not (docs/results.md). The quickstart trains 6k.
   max_steps: 36000
   log_every_n_steps: 25
   num_sanity_val_steps: 0

@@ -1,6 +1,6 @@
 # @package _global_
 # run with: upp-train experiment=paper   (a GPU run: ResNet34 at 320x240, DiT 8 x 512, batch 32, 300k steps)
-# Collect its data first: upp-collect preset=paper (200 displacement / 200 grouping / 150 singulation).
+# Collect its data first: upp-collect collect=paper (200 displacement / 200 grouping / 150 singulation).
 defaults:
   - override /data: lerobot
   - override /model/encoder: resnet34

@@ -5,8 +5,7 @@ Why: the prompt gives pixels on the table-camera image, the environment state gi
 on the table. The image policy compares the two for free, because its keypoints are image
 coordinates too. A low-dimensional policy fed raw world poses must instead learn the camera
 projection from the prompts of a few hundred demonstrations before it can even tell which object
-was clicked, and in practice it does not: it reaches *a* block and hovers (README, "Measured
-here"). This encoder projects every object's top-face centre through the table camera's
+was clicked. This encoder projects every object's top-face centre through the table camera's
 calibration into normalized image coordinates (the goal vector's frame, ``upp.prompt``), so
 "which object is under u1" becomes a comparison of two numbers in one token.
 
@@ -22,31 +21,25 @@ projected (u / W, v / H).
 
 With ``ee_relative_scale_m`` set (the ``objects`` config: 0.1 m), two more: the object's offset
 from the EE at the same step, ``(xy - ee_xy_t) / scale``. Pushing is local: where to put the
-pusher next depends on where the block is *relative to the pusher*. Measured on the paper-size
-dataset (MSE regression on the expert's next 8 positions, same budget): an MLP given EE-relative
-object positions fits to 10-13 mm, one given the same poses in the world frame to 17-22 mm, with
-29-33 mm for standing still; the DiT policy reading world-frame tokens stayed at the latter level.
-The offsets use the raw EE position (``keys.STATE_RAW``, passed by the policy), not the
-min-max-normalized q.
+pusher next depends on where the block is *relative to the pusher*. The offsets use the raw EE
+position (``keys.STATE_RAW``, passed by the policy), not the min-max-normalized q.
 
 With ``goal_relative`` (the ``objects`` config), four more: each object's offset from the two
 prompt points back-projected onto the table through the same calibration, ``(P1 - xy) / scale``
 and ``(P2 - xy) / scale`` (for singulation, whose goal vector holds a direction, P2 is the point a
 tenth of the image along it from u1). Where to push a block depends on where the goal lies from it
 in the table frame; in image coordinates that is a perspective map the model would have to learn
-from a few hundred demonstrations (measured: without these the policy pushes blocks straight ahead
-whatever the prompt). The goal comes from the policy *after* the null-goal substitution, so the
-null goal (dropout, CFG's null branch) zeroes these features like every other use of g; under
-goal-image conditioning there are no prompt points and they are zero throughout.
+from a few hundred demonstrations. The goal comes from the policy *after* the null-goal
+substitution, so the null goal (dropout, CFG's null branch) zeroes these features like every other
+use of g; under goal-image conditioning there are no prompt points and they are zero throughout.
 
 ``layout``: ``"tokens"`` (one token per object, as above) or ``"flat"`` (the features of all slots
-concatenated per step -> MLP -> one token per step; the ``objects`` config). Measured: the DiT
-policy with EE-relative features, regressing the same targets for 1,000 steps, fits to 12-16 mm
-with flat tokens and 17-23 mm with one token per object: the per-object set makes the denoiser's
-cross-attention find the prompted object and relate it to the others on its own, which a 4-block
-CPU-size model learns slowly. The flat layout reads slots in their order (the env's object order)
-and gives up the set structure; the EE and prompt-point offsets carry what the per-object
-comparison did.
+concatenated per step -> MLP -> one token per step; the ``objects`` config). With per-object tokens
+the denoiser's cross-attention must find the prompted object and relate it to the others on its
+own, which a small CPU-size model learns slowly. The flat layout reads slots in their order (the
+env's object order) and gives up the set structure; the EE and prompt-point offsets carry what the
+per-object comparison did. What was measured for each of these choices: docs/results.md, "What the
+diagnosis found".
 """
 
 from __future__ import annotations

@@ -1,12 +1,12 @@
-# Object poses as one token per object, projected into the table-camera image so that they share
-# the prompt's frame (upp.models.object_encoder). The calibration is the env's table camera.
+# Object poses projected into the table-camera image so that they share the prompt's frame
+# (upp.models.object_encoder). The calibration is the env's table camera.
 _target_: upp.models.object_encoder.ObjectTokenEncoder
 camera: ${env.table_camera}
 workspace_x_m: ${env.workspace_x_m}
 workspace_y_m: ${env.workspace_y_m}
 point_height_m: 0.03
 hidden_dim: 256
-# Each object's offset from the EE, / 0.1 m (pushing is local; README "Measured here").
+# Each object's offset from the EE, / 0.1 m (pushing is local; docs/results.md).
 ee_relative_scale_m: 0.1
 out_dim: 128
 # One token per step from all slots (flat) or one per object (tokens); see upp.models.object_encoder.

@@ -175,3 +175,20 @@ def test_export_records_the_sha256_of_the_written_file(tiny_checkpoint: Path, tm
     digest = hashlib.sha256(Path(result["path"]).read_bytes()).hexdigest()
     assert result["file_sha256"] == digest
     assert load_policy_file(result["path"]).describe["file_sha256"] == digest
+
+
+def test_a_checkpoint_of_the_object_pose_preset_loads(tmp_path: Path):
+    """The cpu preset's encoder config builds a camera calibration (upp.camera.CameraConfig): a
+    plain-data config class the allow-list admits besides upp's modules."""
+    from hydra.utils import instantiate
+
+    from tests.hydra_utils import compose_config
+    from upp.train import run_config
+
+    cfg = compose_config("train", ["experiment=cpu"], output_dir=tmp_path)
+    policy = instantiate(cfg.model)
+    state = {f"ema.module.{k}": v for k, v in policy.state_dict().items()}
+    path = _save({"upp_config": run_config(cfg), "state_dict": state}, tmp_path / "cpu.ckpt")
+    loaded, _ = load_policy(path)
+    assert type(loaded.encoder).__name__ == "ObjectTokenEncoder"
+    torch.testing.assert_close(loaded.encoder.rot_cam_to_world, policy.encoder.rot_cam_to_world)

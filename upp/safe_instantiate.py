@@ -66,8 +66,16 @@ def _check_target(target: Any, source: str, where: str) -> None:
     if not (isinstance(target, str) and _is_upp_module_class(target)):
         raise ValueError(
             f"{source}: refusing to instantiate {where}={target!r} "
-            "(only upp's own classes are allowed: torch.nn.Module subclasses defined in upp)"
+            "(only upp's own classes are allowed: torch.nn.Module subclasses defined in upp and its "
+            "camera calibration, upp.camera.CameraConfig)"
         )
+
+
+def _config_classes() -> tuple[type, ...]:
+    """Frozen plain-data config dataclasses a model config may build (a camera calibration)."""
+    from upp.camera import CameraConfig
+
+    return (CameraConfig,)
 
 
 def _is_upp_module_class(target: str) -> bool:
@@ -83,6 +91,8 @@ def _is_upp_module_class(target: str) -> bool:
         for attr in parts[i:]:
             obj = getattr(obj, attr, None)
         module = getattr(obj, "__module__", None) or ""
+        if any(obj is cls for cls in _config_classes()):
+            return True
         return (
             isinstance(obj, type)
             and issubclass(obj, nn.Module)

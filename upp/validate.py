@@ -8,6 +8,7 @@ was expected. Booleans are not numbers here, although Python treats them as ints
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from numbers import Integral, Real
 from typing import Any, NoReturn
 
@@ -48,3 +49,32 @@ def number(
     ):
         _fail(key, "a finite number", bounds, value)
     return v
+
+
+def as_float_tuple(name: str, value: Any, length: int) -> tuple[float, ...]:
+    """``value`` as a tuple of ``length`` finite floats, or a ValueError naming ``name``."""
+    if isinstance(value, str) or not isinstance(value, Iterable):
+        raise ValueError(f"{name} must be a sequence of {length} numbers, got {value!r}")
+    try:
+        out = tuple(float(v) for v in value)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{name} must be {length} numbers, got {value!r}") from err
+    if len(out) != length or not all(math.isfinite(v) for v in out):
+        raise ValueError(f"{name} must be {length} finite numbers, got {value!r}")
+    return out
+
+
+def check_range(name: str, lo_hi: tuple[float, float]) -> None:
+    """Reject an empty or reversed interval."""
+    if not lo_hi[0] < lo_hi[1]:
+        raise ValueError(f"{name} must be an interval (low < high), got {lo_hi!r}")
+
+
+def check_positive(owner: object, *names: str) -> None:
+    """Reject non-positive (or non-finite) scalar fields of ``owner``."""
+    for name in names:
+        value = getattr(owner, name)
+        if isinstance(value, bool) or not (
+            isinstance(value, int | float) and math.isfinite(value) and value > 0
+        ):
+            raise ValueError(f"{type(owner).__name__}.{name} must be a positive number, got {value!r}")

@@ -4,7 +4,7 @@ _target_: upp.sim.config.EnvConfig
 image_width_px: 320
 image_height_px: 240
 table_camera:   # RealSense D435 colour stream on the far table corner, ~38 deg from vertical
-  _target_: upp.sim.config.CameraConfig
+  _target_: upp.camera.CameraConfig
   ref_width_px: 640
   ref_height_px: 480
   fx_px: 617.0
@@ -16,7 +16,7 @@ table_camera:   # RealSense D435 colour stream on the far table corner, ~38 deg 
   up: [0.0, 0.0, 1.0]
   attach: world
 wrist_camera:   # RealSense D405 on the gripper, looking along the tool (EE frame, z up)
-  _target_: upp.sim.config.CameraConfig
+  _target_: upp.camera.CameraConfig
   ref_width_px: 640
   ref_height_px: 480
   fx_px: 434.0

@@ -9,10 +9,9 @@ import pytest
 import torch
 
 from upp import keys
+from upp.camera import CameraConfig, world_camera
 from upp.models.object_encoder import OBJECT_TOKEN_FEATURES, ObjectTokenEncoder
 from upp.models.obs_encoder import ObservationEncoder
-from upp.sim.camera import world_camera
-from upp.sim.config import CameraConfig
 
 
 def env_state(poses: list[tuple[float, float, float]], batch: int = 1, steps: int = 2) -> torch.Tensor:

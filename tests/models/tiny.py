@@ -10,6 +10,7 @@ import torch
 from torch import nn
 from torch.utils.data import default_collate
 
+from upp.camera import CameraConfig
 from upp.data.synthetic import SyntheticPushDataset, dataset_stats
 from upp.models.backbones import SmallCNN
 from upp.models.conditioning import GoalImageConditioner, NoConditioner, PromptConditioner
@@ -20,7 +21,6 @@ from upp.models.object_encoder import ObjectTokenEncoder
 from upp.models.obs_encoder import ObservationEncoder
 from upp.objectives import Diffusion, FlowMatching
 from upp.policy import Policy
-from upp.sim.config import CameraConfig
 
 HEIGHT, WIDTH = 48, 64
 CONDITIONERS = {"prompt": PromptConditioner, "goal_image": GoalImageConditioner, "none": NoConditioner}

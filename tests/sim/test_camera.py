@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from upp.sim import Intrinsics, ObjectSpec, PushEnv, SceneSpec, TaskSpec
-from upp.sim.camera import PinholeCamera, mujoco_camera_attributes, world_camera
-from upp.sim.config import CameraConfig
+from upp.camera import CameraConfig, Intrinsics, PinholeCamera, world_camera
+from upp.sim import ObjectSpec, PushEnv, SceneSpec, TaskSpec
+from upp.sim.camera import mujoco_camera_attributes
 from upp.sim.scenes import box_corners
 
 

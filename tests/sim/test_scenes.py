@@ -7,8 +7,8 @@ import itertools
 import numpy as np
 import pytest
 
+from upp.camera import world_camera
 from upp.sim import MIXTURES, SCENE_PRESETS, EnvConfig, SceneSetting, scene_sampler
-from upp.sim.camera import world_camera
 from upp.sim.geometry import polygon_separation, rect_corners
 from upp.sim.scenes import box_corners, footprint
 

@@ -52,9 +52,9 @@ import torch
 from torch import Tensor, nn
 
 from upp import keys
+from upp.camera import back_project_normalized, look_at_rotation, project_normalized
 from upp.models.lowdim_encoder import EnvStateEncoder
 from upp.prompt import GOAL_DIM, task_index
-from upp.sim.camera import look_at_rotation
 
 OBJECT_TOKEN_FEATURES = 7  # without the EE-relative offsets (2 more with ee_relative_scale_m)
 LAYOUTS = ("tokens", "flat")
@@ -65,7 +65,7 @@ class ObjectTokenEncoder(EnvStateEncoder):
     (layout ``"tokens"``) or ``(B, T, out_dim)`` (layout ``"flat"``).
 
     Args:
-        camera: the table camera's calibration, the same fields as ``upp.sim.config.CameraConfig``:
+        camera: the table camera's calibration, the same fields as ``upp.camera.CameraConfig``:
             ``pos_m``, ``lookat_m``, ``up`` (extrinsics, world frame), ``fx_px``, ``fy_px``,
             ``cx_px``, ``cy_px`` at ``ref_width_px`` x ``ref_height_px`` (intrinsics). The conf
             reads them from ``env.table_camera``; on a real rig, give its calibration.
@@ -112,7 +112,7 @@ class ObjectTokenEncoder(EnvStateEncoder):
             raise ValueError(
                 f"workspace bounds must be (lo, hi) with hi > lo, got x={workspace_x_m}, y={workspace_y_m}"
             )
-        if dataclasses.is_dataclass(camera):  # an instantiated upp.sim.config.CameraConfig
+        if dataclasses.is_dataclass(camera):  # an instantiated upp.camera.CameraConfig
             camera = dataclasses.asdict(camera)
         if not isinstance(camera, Mapping):
             raise TypeError(f"camera must be a mapping or a CameraConfig, got {type(camera).__name__}")
@@ -176,18 +176,15 @@ class ObjectTokenEncoder(EnvStateEncoder):
     def project(self, xy_m: Tensor) -> Tensor:
         """Normalized image coordinates (..., 2) of table points ``xy_m`` (..., 2) at ``point_height_m``."""
         z = torch.full_like(xy_m[..., :1], self.point_height_m)
-        cam = (torch.cat([xy_m, z], dim=-1) - self.camera_pos_m) @ self.rot_cam_to_world  # (..., 3)
-        depth = cam[..., 2:].clamp_min(1e-3)  # table points are always in front of the camera
-        return self.focal * cam[..., :2] / depth + self.centre
+        points = torch.cat([xy_m, z], dim=-1)
+        return project_normalized(points, self.rot_cam_to_world, self.camera_pos_m, self.focal, self.centre)
 
     def back_project(self, uv: Tensor) -> Tensor:
         """Table points (..., 2) at ``point_height_m`` seen at normalized image coordinates ``uv`` (..., 2)
         (the inverse of ``project``)."""
-        ray_cam = torch.cat([(uv - self.centre) / self.focal, torch.ones_like(uv[..., :1])], dim=-1)
-        ray = ray_cam @ self.rot_cam_to_world.T  # (..., 3) world direction
-        # Rays of image points below the horizon meet the table; clamp keeps others finite.
-        t = (self.point_height_m - self.camera_pos_m[2]) / ray[..., 2:].clamp_max(-1e-3)
-        return self.camera_pos_m[:2] + t * ray[..., :2]
+        return back_project_normalized(
+            uv, self.rot_cam_to_world, self.camera_pos_m, self.focal, self.centre, self.point_height_m
+        )
 
     def prompt_points(self, goal: Tensor) -> tuple[Tensor, Tensor]:
         """(P1, P2) table points (B, 2) of a goal vector batch (B, 8); zero for the null goal."""

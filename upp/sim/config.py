@@ -9,76 +9,17 @@ construction rather than as a NaN mid-episode.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
 
 from upp import validate
+from upp.camera import CameraConfig
 from upp.prompt import TASKS
+from upp.validate import as_float_tuple, check_positive, check_range
 
 PROMPT_KINDS: tuple[str, ...] = ("human", "vlm")
 GROUPING_TIME_FACTOR = 2.0
 """Grouping's share of ``EnvConfig.time_limit_s`` (see ``EnvConfig``)."""
-CAMERA_ATTACH: tuple[str, ...] = ("world", "ee")
-
-
-def as_float_tuple(name: str, value: Any, length: int) -> tuple[float, ...]:
-    """``value`` as a tuple of ``length`` finite floats, or a ValueError naming ``name``."""
-    if isinstance(value, str) or not isinstance(value, Iterable):
-        raise ValueError(f"{name} must be a sequence of {length} numbers, got {value!r}")
-    try:
-        out = tuple(float(v) for v in value)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"{name} must be {length} numbers, got {value!r}") from err
-    if len(out) != length or not all(math.isfinite(v) for v in out):
-        raise ValueError(f"{name} must be {length} finite numbers, got {value!r}")
-    return out
-
-
-def check_range(name: str, lo_hi: tuple[float, float]) -> None:
-    """Reject an empty or reversed interval."""
-    if not lo_hi[0] < lo_hi[1]:
-        raise ValueError(f"{name} must be an interval (low < high), got {lo_hi!r}")
-
-
-def check_positive(owner: object, *names: str) -> None:
-    """Reject non-positive (or non-finite) scalar fields of ``owner``."""
-    for name in names:
-        value = getattr(owner, name)
-        if isinstance(value, bool) or not (
-            isinstance(value, int | float) and math.isfinite(value) and value > 0
-        ):
-            raise ValueError(f"{type(owner).__name__}.{name} must be a positive number, got {value!r}")
-
-
-@dataclass(frozen=True)
-class CameraConfig:
-    """A pinhole camera: intrinsics at a reference resolution (scaled to the render size) and a
-    pose given by a position, a point it looks at and an up hint, in the frame it is attached to
-    (``"world"`` for the table camera, ``"ee"`` for the wrist camera).
-
-    Defaults: the table camera of docs/conventions.md, Reference rig (a RealSense D435 colour stream, 640x480,
-    fx = fy = 617 px, c = (325, 246) px, on the far table corner looking back at the workspace,
-    about 38 degrees from vertical).
-    """
-
-    ref_width_px: int = 640
-    ref_height_px: int = 480
-    fx_px: float = 617.0
-    fy_px: float = 617.0
-    cx_px: float = 325.0
-    cy_px: float = 246.0
-    pos_m: tuple[float, float, float] = (0.50, 0.31, 0.38)
-    lookat_m: tuple[float, float, float] = (0.37, 0.04, 0.0)
-    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    attach: str = "world"
-
-    def __post_init__(self) -> None:
-        for name in ("pos_m", "lookat_m", "up"):
-            object.__setattr__(self, name, as_float_tuple(f"CameraConfig.{name}", getattr(self, name), 3))
-        check_positive(self, "ref_width_px", "ref_height_px", "fx_px", "fy_px")
-        if self.attach not in CAMERA_ATTACH:
-            raise ValueError(f"CameraConfig.attach must be one of {list(CAMERA_ATTACH)}, got {self.attach!r}")
 
 
 def wrist_camera_config() -> CameraConfig:

@@ -18,9 +18,9 @@ import mujoco
 import numpy as np
 
 from upp import keys
+from upp.camera import CameraConfig, Intrinsics, PinholeCamera
 from upp.prompt import Prompt
-from upp.sim.camera import Intrinsics, PinholeCamera
-from upp.sim.config import PROMPT_KINDS, CameraConfig, EnvConfig
+from upp.sim.config import PROMPT_KINDS, EnvConfig
 from upp.sim.geometry import heading_of_axis, normalize_quat, quat_to_mat, wrap_angle, yaw_quat
 from upp.sim.oracles import obj_oracle, pos_oracle
 from upp.sim.predicates import GoalResult, ObjectState, evaluate_goal, object_flags, poses_from_bodies

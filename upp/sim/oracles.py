@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from upp.sim.camera import PinholeCamera
+from upp.camera import PinholeCamera
 from upp.sim.render import BACKGROUND
 
 

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from upp.camera import PinholeCamera
 from upp.prompt import Prompt
-from upp.sim.camera import PinholeCamera
 from upp.sim.config import PromptSamplerConfig
 from upp.sim.oracles import obj_oracle, pos_oracle
 from upp.sim.spec import TaskSpec

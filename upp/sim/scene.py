@@ -29,8 +29,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from upp.sim.camera import Intrinsics, look_at_rotation, mujoco_camera_attributes
-from upp.sim.config import CameraConfig, EnvConfig
+from upp.camera import CameraConfig, Intrinsics, look_at_rotation
+from upp.sim.camera import mujoco_camera_attributes
+from upp.sim.config import EnvConfig
 from upp.sim.spec import SceneSpec
 
 TABLE_FRICTION = 0.2

@@ -22,11 +22,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from upp.camera import world_camera
 from upp.prompt import TASKS
-from upp.sim.camera import world_camera
-from upp.sim.config import EnvConfig, as_float_tuple, check_range
+from upp.sim.config import EnvConfig
 from upp.sim.geometry import polygon_separation, rect_corners
 from upp.sim.spec import BLOCK_RGBA, BLOCK_SIZE_M, UNSEEN_BLOCK_SIZE_M, ObjectSpec, SceneSpec, TaskSpec
+from upp.validate import as_float_tuple, check_range
 
 SPLITS: dict[str, int] = {"train": 0, "eval": 1}
 """Seed-stream code of each split (the first SeedSequence entropy word)."""

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from upp.prompt import task_index
-from upp.sim.config import as_float_tuple, check_positive
+from upp.validate import as_float_tuple, check_positive
 
 BLOCK_SIZE_M: tuple[float, float, float] = (0.12, 0.03, 0.03)
 """The paper's training blocks: 120 x 30 x 30 mm (length along the object's local x)."""

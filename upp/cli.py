@@ -1,7 +1,7 @@
 """Console entry points: thin ``@hydra.main`` wrappers around plain functions that tests call.
 
-The configs live in the repository's top-level ``conf/`` (install with ``pip install -e .``);
-``UPP_CONFIG_DIR`` points the entry points at another copy of it.
+The configs live in the repository's top-level ``conf/``, installed as the package ``upp.conf``
+(``pip install .`` or ``pip install -e .``); ``UPP_CONFIG_DIR`` points the entry points at another copy.
 """
 
 from __future__ import annotations
@@ -12,7 +12,18 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-CONFIG_DIR = os.environ.get("UPP_CONFIG_DIR", str(Path(__file__).resolve().parent.parent / "conf"))
+
+def _config_dir() -> str:
+    """``UPP_CONFIG_DIR`` if set, else the installed ``upp.conf`` package (the checkout's ``conf/``
+    under an editable install)."""
+    if os.environ.get("UPP_CONFIG_DIR"):
+        return os.environ["UPP_CONFIG_DIR"]
+    from importlib.resources import files
+
+    return str(files("upp.conf"))
+
+
+CONFIG_DIR = _config_dir()
 
 
 def path_slug(text: str) -> str:
@@ -27,8 +38,8 @@ OmegaConf.register_new_resolver("upp_slug", path_slug, replace=True)
 def _check_config_dir() -> None:
     if not Path(CONFIG_DIR, "train.yaml").is_file():
         raise SystemExit(
-            f"upp: no Hydra configs at {CONFIG_DIR!r}; install from a checkout with `pip install -e .` "
-            "or set UPP_CONFIG_DIR to the project's conf/ folder"
+            f"upp: no Hydra configs at {CONFIG_DIR!r}; install upp with `pip install .` (its configs "
+            "ship as upp.conf) or set UPP_CONFIG_DIR to the project's conf/ folder"
         )
 
 

@@ -6,8 +6,8 @@ import pytest
 from hydra.utils import instantiate
 
 from upp.camera import CameraConfig
-from upp.sim.config import GripperConfig
 from upp.sim import EnvConfig, GoalThresholds, ObjectSpec, PromptSamplerConfig, PushEnv, TaskSpec
+from upp.sim.config import GripperConfig
 
 
 def test_default_yaml_equals_dataclass_defaults(conf_dir):

@@ -1,5 +1,5 @@
 # wandb, offline by default: works with no account and no network (sync later with `wandb sync`).
-# Online: logger.offline=false (needs `wandb login`).
+# Online: logger.wandb.offline=false (needs `wandb login`).
 wandb:
   _target_: lightning.pytorch.loggers.WandbLogger
   project: upp

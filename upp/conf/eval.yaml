@@ -1,6 +1,6 @@
 # Root config of `upp-eval`: a checkpoint (or an exported TorchScript file) on a rollout suite.
-#   upp-eval checkpoint=outputs/runs/train/<run>/checkpoints/last.ckpt eval/suite=table1
-#   upp-eval checkpoint=policy.pt eval/suite=table2 prompt_kind=vlm n_envs=2
+#   upp-eval checkpoint=outputs/runs/train/<run>/checkpoints/last.ckpt eval/suite@suite=table1
+#   upp-eval checkpoint=policy.pt eval/suite@suite=table2 prompt_kind=vlm n_envs=2
 defaults:
   - _self_
   - paths: default

@@ -1,0 +1,48 @@
+"""A plain (not editable) install works from any directory: the configs ship inside the package."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from tests.conftest import REPO_ROOT
+
+
+def test_a_non_editable_install_runs_the_entry_points_from_another_directory(tmp_path: Path):
+    site = tmp_path / "site"
+    # No build isolation and no dependencies: nothing is downloaded; the package itself is built
+    # from this checkout into its own folder, shadowing the editable install.
+    pip = [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation"]
+    res = subprocess.run([*pip, "--target", str(site), str(REPO_ROOT)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    assert (site / "upp" / "conf" / "train.yaml").is_file()
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    env = {k: v for k, v in os.environ.items() if k != "UPP_CONFIG_DIR"}
+    env["PYTHONPATH"] = str(site)
+
+    def run(tool: str, *args: str) -> str:
+        out = subprocess.run(
+            [sys.executable, str(site / "bin" / tool), *args],
+            cwd=elsewhere,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert out.returncode == 0, f"{tool} {args}: {out.stderr[-2000:]}"
+        return out.stdout
+
+    job = run("upp-train", "--cfg", "job")
+    assert "task_name: train" in job and "_target_: upp.policy.Policy" in job
+    assert "Configuration groups" in run("upp-eval", "--help")
+    where = subprocess.run(
+        [sys.executable, "-c", "import upp.cli; print(upp.cli.CONFIG_DIR)"],
+        cwd=elsewhere,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert where.stdout.strip() == str(site / "upp" / "conf")

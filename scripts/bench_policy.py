@@ -71,6 +71,9 @@ def size_overrides(name: str) -> list[str]:
 
 
 def build(overrides: list[str]) -> tuple[Policy, dict[str, Any]]:
+    from upp.structured import register
+
+    register()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("train", overrides=[*overrides, "model/objective=flow_matching", "model.cfg_scale=5.0"])
     # Random ImageNet-free trunk: latency does not depend on the weights, and nothing is downloaded.

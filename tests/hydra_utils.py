@@ -10,6 +10,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, open_dict
 
 from tests.conftest import CONF_DIR
+from upp.structured import register as register_structured_configs
 
 
 def compose_config(
@@ -17,6 +18,7 @@ def compose_config(
 ) -> DictConfig:
     """The composed ``config_name`` with ``overrides``; ``${hydra:...}`` resolves as in a real run,
     and run outputs go to ``output_dir`` when given."""
+    register_structured_configs()
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose(config_name, overrides=list(overrides or []), return_hydra_config=True)

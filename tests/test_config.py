@@ -172,10 +172,16 @@ def test_bad_evaluation_values_name_the_key_before_loading(override: str, messag
 def test_env_prompt_noise_px_takes_a_number_and_names_itself_otherwise(tmp_path: Path):
     cfg = compose_config("eval", ["checkpoint=x", "env.prompt.noise_px=4"], output_dir=tmp_path)
     assert instantiate(cfg.env).prompt.noise_px == 4.0
-    cfg = compose_config("eval", ["checkpoint=x", "env.prompt.noise_px=[4,4]"], output_dir=tmp_path)
-    assert str(_instantiate_error(cfg.env.prompt)) == (
-        "env.prompt.noise_px must be a finite number >= 0.0, got [4, 4]"
-    )
+    # The structured config (upp.structured) types the key: Hydra refuses a list at composition.
+    with pytest.raises(Exception, match=r"env\.prompt\.noise_px=\[4,4\]"):
+        compose_config("eval", ["checkpoint=x", "env.prompt.noise_px=[4,4]"], output_dir=tmp_path)
+    # The dataclass's own check still names the key for values built in code.
+    from upp.sim.config import PromptSamplerConfig
+
+    with pytest.raises(
+        ValueError, match=r"^env\.prompt\.noise_px must be a finite number >= 0\.0, got \[4, 4\]$"
+    ):
+        PromptSamplerConfig(noise_px=[4, 4])
 
 
 @pytest.mark.parametrize("workers", ["1.5", "abc", "-1"])
@@ -188,3 +194,26 @@ def test_bad_collection_workers_name_the_key(workers: str, tmp_path: Path):
     with pytest.raises(ValueError, match=r"^workers must be an integer >= 0, got "):
         collect(cfg)
     assert not (tmp_path / "ds").exists()
+
+
+def test_env_and_guard_yaml_hold_only_overrides_of_their_dataclasses(tmp_path: Path):
+    """One source of truth: the structured configs carry the dataclass defaults, so the composed
+    default env is EnvConfig() field for field (the YAML once drifted to a 30 s grouping bound)."""
+    from upp.runtime.guard import GuardConfig
+    from upp.sim.config import EnvConfig
+
+    cfg = compose_config("eval", ["checkpoint=x"], output_dir=tmp_path)
+    assert instantiate(cfg.env) == EnvConfig()
+    assert instantiate(cfg.guard) == GuardConfig()
+    assert instantiate(cfg.env).max_ticks_for("grouping") == 2 * EnvConfig().max_ticks
+
+
+def test_every_env_field_is_overridable_and_typed(tmp_path: Path):
+    cfg = compose_config(
+        "eval", ["checkpoint=x", "env.time_limit_s=12.5", "env.table_camera.fx_px=600"], output_dir=tmp_path
+    )
+    env = instantiate(cfg.env)
+    assert env.time_limit_s == 12.5 and env.table_camera.fx_px == 600.0
+    with pytest.raises(Exception, match=r"env\.time_limit_s=abc") as err:
+        compose_config("eval", ["checkpoint=x", "env.time_limit_s=abc"], output_dir=tmp_path)
+    assert "could not be converted to Float" in str(err.value.__cause__)

@@ -117,7 +117,7 @@ def test_checkpoint_and_exported_file_evaluate_to_the_same_episodes(tiny_checkpo
         for k in a["errors"]:
             assert a["errors"][k] == pytest.approx(b["errors"][k], abs=1e-4)
     saved = json.loads((tmp_path / "b" / "eval_smoke.json").read_text())
-    assert saved["noise_seed"] == 3
+    assert saved["noise_seed"] == 3 and saved["env_version"] == 2
 
 
 def test_eval_overrides_t_exec_for_both_file_kinds(tiny_checkpoint: Path, tmp_path: Path):

@@ -12,6 +12,8 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
+from upp.structured import register as register_structured_configs
+
 
 def _config_dir() -> str:
     """``UPP_CONFIG_DIR`` if set, else the installed ``upp.conf`` package (the checkout's ``conf/``
@@ -24,6 +26,7 @@ def _config_dir() -> str:
 
 
 CONFIG_DIR = _config_dir()
+register_structured_configs()  # the dataclass schemas the YAML files extend (upp.structured)
 
 
 def path_slug(text: str) -> str:

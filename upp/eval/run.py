@@ -130,6 +130,8 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     the summary of what finished (``complete: false``) and exits with status 130.
     """
     check_eval_config(cfg)
+    from upp.sim.env import ENV_VERSION
+
     t0 = time.time()
     if cfg.get("torch_threads"):
         torch.set_num_threads(int(cfg.torch_threads))
@@ -152,6 +154,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     name = cfg.suite.name
     header = {
         "suite": name,
+        "env_version": ENV_VERSION,
         "policy_sha256": policy.describe.get("file_sha256"),
         "prompt_kind": cfg.prompt_kind,
         "seed_offset": int(cfg.seed_offset),
@@ -194,6 +197,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         "checkpoint": str(cfg.checkpoint),
         "prompt_kind": cfg.prompt_kind,
         "noise_seed": noise_seed,
+        "env_version": ENV_VERSION,
         "policy": policy.describe,
         "complete": len(records) == len(episodes),
         "episodes_planned": len(episodes),

@@ -30,8 +30,11 @@ from upp.sim.scene import SceneHandles, build_model
 from upp.sim.scenes import scene_sampler
 from upp.sim.spec import SceneSpec, TaskSpec
 
-ENV_VERSION = 1
-"""Bump when the semantics change (physics, predicates, cameras), so success rates stay comparable."""
+ENV_VERSION = 2
+"""Bump when the semantics change (physics, predicates, cameras, prompts, time bounds), so success
+rates stay comparable; datasets and evaluations record it. 2: grouping episodes get twice the time
+bound (``EnvConfig.time_factor_by_task``), a noisy click is clipped onto the image, prompts off the
+image and displacement goals off the table are refused."""
 
 ENV_ID = f"upp/Push-v{ENV_VERSION}"
 """The gymnasium id (registered on import of ``upp.sim``)."""

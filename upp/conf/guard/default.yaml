@@ -1,9 +1,7 @@
-# The motion guard between every policy and every consumer (upp.runtime.guard): a rejected or
-# clipped command is counted in the eval JSON / deploy log. Safety bounds, looser than the
-# simulator's tracking limits (2 cm, 0.2 rad per tick): in normal operation it changes nothing.
-_target_: upp.runtime.guard.GuardConfig
-workspace_x_m: [0.15, 0.45]
-workspace_y_m: [-0.30, 0.30]
-z_m: [0.005, 0.08]
-max_step_m: 0.05
-max_yaw_step_rad: 0.5
+# The motion guard between every policy and every consumer: upp.runtime.guard.GuardConfig
+# (structured config guard/schema) with its defaults, the reference rig's teleoperation box, a 5 cm /
+# 0.5 rad per-tick step limit (looser than the simulator's 2 cm / 0.2 rad tracking: in normal
+# operation it changes nothing) and NaN rejection. Override e.g. guard.max_step_m=0.03.
+defaults:
+  - schema
+  - _self_

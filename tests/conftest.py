@@ -21,6 +21,7 @@ TESTS_DIR = Path(__file__).resolve().parent
 
 # Float32 oracles (see tests/numeric.py): CI runs these with the CPU capability forced down too.
 NUMERIC_TESTS = (
+    "golden/",
     "models/",
     "objectives/",
     "eval/test_agent.py",

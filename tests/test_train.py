@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import ClassVar
 
+import lightning as L
+import pytest
 import torch
+from omegaconf import open_dict
 
 from tests.hydra_utils import compose_config
 from upp.checkpoint import load_policy
@@ -51,6 +55,73 @@ def test_resume_continues_exactly(tmp_path: Path):
     for k in a:
         torch.testing.assert_close(a[k], b[k], rtol=0, atol=0, msg=f"{k} differs after resume")
     assert resumed["train/loss"] == straight["train/loss"]
+
+
+class LossRecorder(L.Callback):
+    """Per-step training losses by global step (after the step), into ``LOSSES[name]``."""
+
+    LOSSES: ClassVar[dict[str, dict[int, float]]] = {}
+
+    def __init__(self, name: str) -> None:
+        self.losses = self.LOSSES.setdefault(name, {})
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        self.losses[trainer.global_step] = float(outputs["loss"])
+
+
+def _recorded_run(tmp_path: Path, name: str, extra: list[str]) -> tuple[dict, Path, dict[int, float]]:
+    """A 10-step schedule with per-step losses recorded and, every 3 steps, a checkpoint written at
+    the end of the training batch (mid-epoch: 4 steps per epoch)."""
+    out = tmp_path / name
+    cfg = compose_config(
+        "train",
+        [*TINY, "data.train_size=32", "optim.scheduler.total_steps=10", *extra],
+        output_dir=out,
+    )
+    with open_dict(cfg):
+        cfg.callbacks.record = {"_target_": f"{__name__}.LossRecorder", "name": str(out)}
+        cfg.callbacks.every_3 = {
+            "_target_": "lightning.pytorch.callbacks.ModelCheckpoint",
+            "dirpath": str(out / "checkpoints"),
+            "filename": "batch_end_{step:02d}",
+            "auto_insert_metric_name": False,
+            "every_n_train_steps": 3,
+            "save_top_k": -1,
+        }
+    return train(cfg), out, LossRecorder.LOSSES[str(out)]
+
+
+@pytest.fixture(scope="module")
+def straight_and_interrupted(tmp_path_factory) -> tuple[Path, dict, dict[int, float], Path]:
+    tmp = tmp_path_factory.mktemp("resume")
+    straight, _, losses = _recorded_run(tmp, "straight", ["trainer.max_steps=10"])
+    _, first, _ = _recorded_run(tmp, "first", ["trainer.max_steps=6"])
+    return tmp, straight, losses, first / "checkpoints"
+
+
+@pytest.mark.parametrize(
+    "checkpoint",
+    [
+        "batch_end_03.ckpt",  # mid-epoch, written at a training batch's end (EMA of that step included)
+        "step_0000004.ckpt",  # the epoch-end validation checkpoint (what a killed run resumes from)
+        "last.ckpt",  # written when the run stopped at max_steps, in the middle of its second epoch
+    ],
+)
+def test_resume_from_any_checkpoint_continues_exactly(straight_and_interrupted, checkpoint: str):
+    """Stop after 6 of 10 steps, resume from a checkpoint at step 3, 4 or 6: every later step has
+    the same training loss bit for bit, and the weights (EMA included) end the same."""
+    tmp, straight, straight_losses, ckpts = straight_and_interrupted
+    step = torch.load(ckpts / checkpoint, map_location="cpu", weights_only=False)["global_step"]
+    assert step == {"batch_end_03.ckpt": 3, "step_0000004.ckpt": 4, "last.ckpt": 6}[checkpoint]
+    resumed, _, losses = _recorded_run(
+        tmp, f"resumed_{step}", ["trainer.max_steps=10", f"ckpt_path={ckpts / checkpoint}"]
+    )
+    assert resumed["global_step"] == 10 and sorted(losses) == list(range(step + 1, 11))
+    assert {s: straight_losses[s] for s in losses} == losses
+    a, b = _weights(Path(straight["last_checkpoint"])), _weights(Path(resumed["last_checkpoint"]))
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0, msg=f"{k} differs after resume")
+    assert resumed["val/loss"] == straight["val/loss"]
 
 
 def test_checkpoint_rebuilds_the_ema_policy(tmp_path: Path):

@@ -3,7 +3,11 @@
 It owns what is about training rather than about the policy: the optimizer with a lower
 learning rate for the image backbone, warm-up + cosine LR schedule, an EMA copy of the weights
 (checkpointed, and the one used for validation, rollouts and export), metric names, and the RNG
-state needed for an exact resume.
+state needed for an exact resume: the torch / CUDA / numpy / python RNG states at the checkpoint are
+restored when training starts again, so the flow times, noise and condition dropout of the next
+steps are those of the uninterrupted run; the data order is restored by the training loader
+(:class:`upp.data.sampler.ResumableDataLoader`), mid-epoch too. The EMA is updated right after each
+optimizer step, so a checkpoint written at a batch's end holds the EMA of the weights it holds.
 """
 
 from __future__ import annotations
@@ -152,7 +156,10 @@ class PolicyModule(L.LightningModule):
             self.log(f"train/{name}", value, batch_size=bs)
         return loss
 
-    def on_train_batch_end(self, outputs: Any, batch: Any, batch_idx: int) -> None:
+    def optimizer_step(self, *args: Any, **kwargs: Any) -> None:
+        super().optimizer_step(*args, **kwargs)
+        # Right after the weights change, before any ``on_train_batch_end`` callback: a checkpoint
+        # written there (``every_n_train_steps``) holds the EMA of the weights it holds.
         if self.ema is not None:
             self.ema.update(self.policy)
 

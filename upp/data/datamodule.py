@@ -26,7 +26,7 @@ from torch.utils.data import ConcatDataset, DataLoader, Dataset
 from upp import keys
 from upp.data.cache import FrameCache
 from upp.data.reader import LeRobotReader
-from upp.data.sampler import EpochShuffleSampler, loader_generator
+from upp.data.sampler import EpochShuffleSampler, ResumableDataLoader, loader_generator
 from upp.data.synthetic import resolve_tasks
 from upp.data.windows import (
     LOW_DIM_KEYS,
@@ -174,7 +174,8 @@ class PushDataModule(L.LightningDataModule):
 
     def _loader(self, dataset: Dataset, shuffle: bool) -> DataLoader:
         sampler = EpochShuffleSampler(len(dataset), seed=self.seed) if shuffle else None
-        return DataLoader(
+        loader = ResumableDataLoader if shuffle else DataLoader  # training: resumable mid-epoch
+        return loader(
             dataset,
             batch_size=self.batch_size,
             sampler=sampler,

@@ -14,7 +14,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from upp import keys
-from upp.data.sampler import EpochShuffleSampler, loader_generator
+from upp.data.sampler import EpochShuffleSampler, ResumableDataLoader, loader_generator
 from upp.normalize import relative_to_state, summary_stats
 from upp.prompt import TASKS, Prompt, task_index
 
@@ -156,7 +156,7 @@ class SyntheticDataModule(L.LightningDataModule):
 
     def train_dataloader(self) -> DataLoader:
         sampler = EpochShuffleSampler(len(self.train_set), seed=self.seed)
-        return DataLoader(
+        return ResumableDataLoader(
             self.train_set,
             self.batch_size,
             sampler=sampler,

@@ -3,6 +3,7 @@ without duplicates, extended, and left valid by an interruption (SIGKILL mid-col
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -16,6 +17,7 @@ import pytest
 
 from tests.conftest import REPO_ROOT
 from tests.hydra_utils import compose_config
+from tests.proc_utils import alive, wait_gone
 from upp import keys
 from upp.data.atomic import recover
 from upp.data.collect import STATE_FILE, collect, skill_plans
@@ -100,6 +102,7 @@ _CHILD = """
 import sys
 sys.path.insert(0, {repo!r})
 from tests.hydra_utils import compose_config
+from tests.proc_utils import alive, wait_gone
 from upp.data.collect import collect
 from pathlib import Path
 root = Path({root!r})
@@ -150,6 +153,42 @@ def test_killed_collection_leaves_a_valid_dataset_and_resumes(tmp_path: Path):
     assert seeds[: len(partial)] == partial  # finished episodes were kept as they were
     assert sum(summary["kept"].values()) == 10 - len(partial)
     assert (root / STATE_FILE).exists()
+
+
+def _workers_of(pid: int) -> list[int]:
+    """The pool workers among ``pid``'s children (the resource tracker is not one)."""
+    pids = []
+    for path in Path(f"/proc/{pid}/task").glob("*/children"):
+        for child in path.read_text().split():
+            with contextlib.suppress(OSError):
+                if b"spawn_main" in Path(f"/proc/{child}/cmdline").read_bytes():
+                    pids.append(int(child))
+    return pids
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs /proc")
+def test_workers_die_with_a_sigkilled_collection(tmp_path: Path):
+    """SIGKILL runs no cleanup in the parent: its workers must notice and exit by themselves."""
+    root = tmp_path / "ds"
+    code = _CHILD.format(repo=str(REPO_ROOT), root=str(root), fast=FAST).replace("workers=0", "workers=2")
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    child = subprocess.Popen([sys.executable, "-c", code], env=env, start_new_session=True)
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 60
+        while len(workers) < 2 and time.monotonic() < deadline and child.poll() is None:
+            time.sleep(0.1)
+            workers = _workers_of(child.pid)
+        assert len(workers) == 2, f"expected 2 workers, found {workers} (rc={child.poll()})"
+        time.sleep(3.0)  # into their set-up (or their first episode)
+        os.kill(child.pid, signal.SIGKILL)  # the parent alone, not its process group
+        child.wait()
+        assert wait_gone(workers, 20) == [], "workers outlived their SIGKILLed parent"
+    finally:
+        for pid in [*workers, child.pid]:
+            if alive(pid):
+                os.kill(pid, signal.SIGKILL)
+        child.wait()
 
 
 def test_bad_collection_settings_are_refused(tmp_path: Path):

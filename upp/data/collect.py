@@ -43,6 +43,7 @@ from tqdm import tqdm
 
 from upp import keys
 from upp.fileio import atomic_write_text
+from upp.procs import die_with_parent
 from upp.prompt import TASKS
 
 log = logging.getLogger(__name__)
@@ -154,9 +155,14 @@ def _takeover(cfg: DictConfig) -> Any:
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(env_config: Any, expert_config: Any, takeover: Any = None) -> None:
-    """Per-process setup: headless rendering, one env per scene preset (built lazily) and, for a
-    takeover collection, the policy (one torch thread: the workers share the cores)."""
+def _init_worker(
+    env_config: Any, expert_config: Any, takeover: Any = None, parent_pid: int | None = None
+) -> None:
+    """Per-process setup: in a worker process, exit with the parent ``parent_pid`` (even when it is
+    killed); headless rendering, one env per scene preset (built lazily) and, for a takeover
+    collection, the policy (one torch thread: the workers share the cores)."""
+    if parent_pid is not None:
+        die_with_parent(parent_pid)
     os.environ.setdefault("MUJOCO_GL", "egl")
     lead_in = None
     if takeover is not None and takeover.enabled:
@@ -306,7 +312,7 @@ def _collect_into(
             workers,
             mp_context=mp.get_context("spawn"),
             initializer=_init_worker,
-            initargs=(env_config, expert_config, takeover),
+            initargs=(env_config, expert_config, takeover, os.getpid()),
         )
     pending: deque[tuple[str, int, cf.Future]] = deque()
     window = max(1, 2 * workers)

@@ -1,7 +1,8 @@
-"""upp.procs: workers die with their parent (even a SIGKILLed one)."""
+"""upp.procs: workers die with their parent (even a SIGKILLed one), oversubscription is logged."""
 
 from __future__ import annotations
 
+import logging
 import os
 import signal
 import subprocess
@@ -13,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import REPO_ROOT
+from tests.hydra_utils import compose_config
 from tests.proc_utils import alive, wait_gone
 from upp import procs
 
@@ -88,3 +90,46 @@ def test_worker_started_from_a_thread_outlives_that_thread():
         assert started[0].returncode == 0 and out.strip() == "alive"
     finally:
         _kill_all([started[0].pid])
+
+
+# ---------------------------------------------------------------------- oversubscription
+
+
+def test_oversubscription_warning(monkeypatch, caplog):
+    monkeypatch.setattr(procs, "available_cores", lambda: 4)
+    with caplog.at_level(logging.WARNING, logger="upp.procs"):
+        assert not procs.warn_oversubscription("workers", 4)
+        assert not procs.warn_oversubscription("n_envs", 3, extra=1)
+        assert caplog.records == []
+        assert procs.warn_oversubscription("n_envs", 8, extra=1)
+    (record,) = caplog.records
+    assert record.levelno == logging.WARNING
+    message = record.getMessage()
+    assert "n_envs=8 runs 9 busy processes on 4 cores" in message and "set n_envs <= 3" in message
+    assert "1/2.2" in message  # the expected slowdown of each process
+
+
+def test_available_cores_is_the_affinity():
+    expected = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    assert procs.available_cores() == expected >= 1
+
+
+def test_collect_and_evaluate_warn(monkeypatch, caplog, tmp_path: Path):
+    from upp.data.collect import collect
+    from upp.eval.run import evaluate
+
+    monkeypatch.setattr(procs, "available_cores", lambda: 2)
+    with caplog.at_level(logging.WARNING, logger="upp.procs"):
+        # (both stop right after the check: a bad setting, a missing checkpoint)
+        cfg = compose_config(
+            "collect", [f"output_dir={tmp_path / 'ds'}", "workers=3", "max_attempts_factor=0.5"], tmp_path
+        )
+        with pytest.raises(ValueError, match="max_attempts_factor"):
+            collect(cfg)
+        cfg = compose_config("eval", [f"checkpoint={tmp_path / 'none.ckpt'}", "n_envs=2"], tmp_path)
+        with pytest.raises(FileNotFoundError):
+            evaluate(cfg)
+    messages = [r.getMessage() for r in caplog.records]
+    assert len(messages) == 2
+    assert messages[0].startswith("workers=3 runs 3 busy processes on 2 cores")
+    assert messages[1].startswith("n_envs=2 runs 3 busy processes on 2 cores")  # 2 envs + the policy

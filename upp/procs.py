@@ -1,4 +1,5 @@
-"""Worker processes: they die with their parent.
+"""Worker processes: they die with their parent, and asking for more of them than there are cores
+is logged.
 
 :func:`die_with_parent` is for the first line of a worker (a pool's ``initializer``): a parent
 killed by SIGKILL runs no cleanup, and a worker blocked on its task queue would otherwise wait
@@ -6,17 +7,23 @@ forever (it holds that queue's write end itself, so it never sees end-of-file). 
 (:mod:`upp.data.collect`) use it; evaluation's vector-env workers can (gymnasium's
 ``AsyncVectorEnv`` workers see their pipe close when the parent dies, and exit after the step they
 are in).
+
+:func:`warn_oversubscription` is called where a worker count is chosen (collection ``workers``,
+evaluation ``n_envs``).
 """
 
 from __future__ import annotations
 
 import ctypes
+import logging
 import os
 import signal
 import sys
 import threading
 import time
 from pathlib import Path
+
+log = logging.getLogger(__name__)
 
 ORPHAN_EXIT_CODE = 75
 """The exit status of a worker that found its parent gone."""
@@ -66,3 +73,39 @@ def _watch_parent(parent_pid: int, poll_s: float) -> None:
     while os.getppid() == parent_pid:
         time.sleep(poll_s)
     os._exit(ORPHAN_EXIT_CODE)
+
+
+def available_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the OS has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def warn_oversubscription(setting: str, value: int, extra: int = 0, cores: int | None = None) -> bool:
+    """Log a warning when ``setting=value`` runs more busy processes than there are cores.
+
+    ``value`` workers plus ``extra`` busy processes besides them (e.g. the policy process that
+    drives evaluation's env workers). Returns whether it warned.
+    """
+    cores = available_cores() if cores is None else int(cores)
+    busy = int(value) + int(extra)
+    if busy <= cores:
+        return False
+    best = max(1, cores - int(extra))
+    log.warning(
+        "%s=%d runs %d busy processes on %d cores: they take turns on the cores, each at about "
+        "1/%.1f of its speed, so this is no faster than %s=%d and usually slower (2.6x slower was "
+        "measured for evaluation with n_envs above the cores); set %s <= %d",
+        setting,
+        value,
+        busy,
+        cores,
+        busy / cores,
+        setting,
+        best,
+        setting,
+        best,
+    )
+    return True

@@ -43,7 +43,7 @@ from tqdm import tqdm
 
 from upp import keys
 from upp.fileio import atomic_write_text
-from upp.procs import die_with_parent
+from upp.procs import die_with_parent, warn_oversubscription
 from upp.prompt import TASKS
 
 log = logging.getLogger(__name__)
@@ -240,6 +240,7 @@ def collect(cfg: DictConfig) -> dict[str, Any]:
     workers = int(cfg.workers)
     if workers < 0:
         raise ValueError(f"workers must be >= 0 (0 = in this process), got {workers}")
+    warn_oversubscription("workers", workers)
     max_factor = float(cfg.max_attempts_factor)
     if not max_factor >= 1.0:
         raise ValueError(f"max_attempts_factor must be >= 1, got {max_factor}")

@@ -24,6 +24,7 @@ from upp.eval.episodes import EpisodeSpec, EvalEnv
 from upp.eval.metrics import markdown_table, summarize
 from upp.eval.rollout import make_vector_env, run_episodes
 from upp.fileio import atomic_write_text
+from upp.procs import warn_oversubscription
 
 log = logging.getLogger(__name__)
 
@@ -198,6 +199,7 @@ def rollout_suite(
 def evaluate(cfg: DictConfig) -> dict[str, Any]:
     """Evaluate ``cfg.checkpoint`` on ``cfg.suite``; writes eval_<suite>.json/.md to the run dir."""
     t0 = time.time()
+    warn_oversubscription("n_envs", int(cfg.n_envs), extra=1 if int(cfg.n_envs) > 1 else 0)  # + the policy
     if cfg.get("torch_threads"):
         torch.set_num_threads(int(cfg.torch_threads))
     policy = load_for_eval(

@@ -27,6 +27,7 @@ from upp.eval.metrics import markdown_table, summarize
 from upp.eval.records import EpisodeLog, episode_key
 from upp.eval.rollout import RecordFn, make_vector_env, run_episodes
 from upp.fileio import atomic_write_text
+from upp.procs import die_with_parent, warn_oversubscription
 from upp.runtime.guard import GuardConfig, guard_config_dict, total_report
 from upp.runtime.loading import LoadedPolicy, load_policy_file
 
@@ -52,10 +53,13 @@ def make_eval_env(env_config: Any, conditioning: str, video_dir: str | None) -> 
     from upp.eval.goal_image import expert_goal_image
     from upp.sim.env import PushEnv
 
-    if multiprocessing.parent_process() is not None:
+    parent = multiprocessing.parent_process()
+    if parent is not None:
         # A worker: Ctrl-C is the parent's to handle (it keeps the finished episodes and closes
         # the workers); a worker that took it too would die mid-step with a traceback of its own.
+        # And it ends with its parent, even a SIGKILLed one.
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+        die_with_parent(parent.pid)
     goal_fn = expert_goal_image if conditioning == "goal_image" else None
     return EvalEnv(PushEnv(env_config), conditioning=conditioning, goal_image_fn=goal_fn, video_dir=video_dir)
 
@@ -133,6 +137,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     from upp.sim.env import ENV_VERSION
 
     t0 = time.time()
+    warn_oversubscription("n_envs", int(cfg.n_envs), extra=1 if int(cfg.n_envs) > 1 else 0)  # + the policy
     if cfg.get("torch_threads"):
         torch.set_num_threads(int(cfg.torch_threads))
     policy = load_policy_file(

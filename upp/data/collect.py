@@ -234,13 +234,13 @@ def collect(cfg: DictConfig) -> dict[str, Any]:
     from upp.data.writer import LeRobotWriter
 
     workers = validate.integer("workers", cfg.workers, 0)  # 0: in this process
+    warn_oversubscription("workers", workers)
     validate.integer("seed_offset", cfg.seed_offset, 0)
     max_factor = validate.number("max_attempts_factor", cfg.max_attempts_factor, 1.0)
     env_config = instantiate(cfg.env)
     expert_config = instantiate(cfg.expert)
     video = instantiate(cfg.video)
     plans = skill_plans(cfg.collect)
-    warn_oversubscription("workers", workers)
     root = Path(str(cfg.output_dir)).expanduser()
     if not root.is_absolute():
         raise ValueError(f"output_dir must be an absolute path (Hydra changes the cwd), got {root}")

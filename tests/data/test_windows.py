@@ -267,11 +267,14 @@ def test_pooled_batch_buffers_are_never_overwritten_while_referenced(dataset, tm
 
 def loader_batches(dm: PushDataModule, epochs: int):
     """(batch, the in-process batch of the same indices) for ``epochs`` passes over the training
-    loader (the sampler's order is the same every epoch: nothing calls ``set_epoch``)."""
+    loader (each pass is the loader's next epoch, with its own order: upp.data.sampler)."""
     loader = dm.train_dataloader()
-    order, b = list(loader.sampler), loader.batch_size
+    b = loader.batch_size
     for _ in range(epochs):
+        order = None
         for k, batch in enumerate(loader):
+            if order is None:  # the epoch is planned when its first batch is requested
+                order = list(loader.sampler)
             yield batch, dm.train_set.__getitems__(order[b * k : b * (k + 1)])
 
 

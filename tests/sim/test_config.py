@@ -10,30 +10,22 @@ from upp.sim import EnvConfig, GoalThresholds, ObjectSpec, PromptSamplerConfig, 
 from upp.sim.config import GripperConfig
 
 
-def test_default_yaml_equals_dataclass_defaults(conf_dir):
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
+def test_default_yaml_equals_dataclass_defaults(tmp_path):
+    from tests.hydra_utils import compose_config
 
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=str(conf_dir / "env"), version_base="1.3"):
-        cfg = instantiate(compose("default"))
-        unseen = instantiate(compose("unseen"))
-    GlobalHydra.instance().clear()
+    cfg = instantiate(compose_config("eval", ["checkpoint=x"], tmp_path).env)
+    unseen = instantiate(compose_config("eval", ["checkpoint=x", "env=unseen"], tmp_path).env)
     assert cfg == EnvConfig()
     assert unseen.scene == "unseen/mixed" and unseen.scene_split == "eval"
 
 
-def test_env_builds_from_every_env_config(conf_dir):
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
+def test_env_builds_from_every_env_config(conf_dir, tmp_path):
+    from tests.hydra_utils import compose_config
 
     for path in sorted((conf_dir / "env").glob("*.yaml")):
-        GlobalHydra.instance().clear()
-        with initialize_config_dir(config_dir=str(conf_dir / "env"), version_base="1.3"):
-            cfg = instantiate(compose(path.stem))
+        cfg = instantiate(compose_config("eval", ["checkpoint=x", f"env={path.stem}"], tmp_path).env)
         env = PushEnv(cfg)
         env.close()
-    GlobalHydra.instance().clear()
 
 
 @pytest.mark.parametrize(

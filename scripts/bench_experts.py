@@ -2,7 +2,7 @@
 
 Experts: success rate (with a 95% Wilson interval), mean episode length and motion figures per
 skill over ``--scenes`` seeded scenes of each skill's training distribution (physics only, no
-rendering). Collection: episodes per minute of ``upp.data.collect.collect`` (rendering, encoding,
+rendering). Collection: episodes per minute of ``upp.collect.collect.collect`` (rendering, encoding,
 writing) on a small run, and the disk size and time of the paper-size dataset extrapolated from it.
 
     python scripts/bench_experts.py                      # 200 scenes per skill, 2 workers
@@ -91,7 +91,7 @@ def bench_experts(scenes: int, workers: int, fps: float = 10.0) -> dict:
 def bench_collection(episodes: int, workers: int, codec: str) -> dict:
     sys.path.insert(0, str(REPO))
     from tests.hydra_utils import compose_config
-    from upp.data.collect import collect
+    from upp.collect.collect import collect
 
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp) / "ds"

@@ -40,9 +40,9 @@ def main(argv: list[str] | None = None) -> dict:
 
     import dataclasses
 
-    from upp.eval.goal_image import expert_goal_image  # the simulated rig: not needed on a robot
     from upp.sim.config import EnvConfig
     from upp.sim.env import PushEnv
+    from upp.sim.experts.goal_image import expert_goal_image  # the simulated rig: not needed on a robot
     from upp.sim.scenes import scene_sampler
 
     policy = load_policy_file(args.policy)

@@ -19,7 +19,7 @@ import torch
 from tests.hydra_utils import compose_config
 from upp import keys
 from upp.checkpoint import AtomicCheckpointIO, load_policy
-from upp.data.takeover import PolicyLeadIn, TakeoverConfig
+from upp.collect.takeover import PolicyLeadIn, TakeoverConfig
 from upp.export import example_batch, export_from_config
 from upp.runtime.loading import load_policy_file
 

@@ -186,7 +186,7 @@ def test_env_prompt_noise_px_takes_a_number_and_names_itself_otherwise(tmp_path:
 
 @pytest.mark.parametrize("workers", ["1.5", "abc", "-1"])
 def test_bad_collection_workers_name_the_key(workers: str, tmp_path: Path):
-    from upp.data.collect import collect
+    from upp.collect.collect import collect
 
     cfg = compose_config(
         "collect", [f"output_dir={tmp_path / 'ds'}", f"workers={workers}"], output_dir=tmp_path

@@ -115,7 +115,7 @@ def test_available_cores_is_the_affinity():
 
 
 def test_collect_and_evaluate_warn(monkeypatch, caplog, tmp_path: Path):
-    from upp.data.collect import collect
+    from upp.collect.collect import collect
     from upp.eval.run import evaluate
 
     monkeypatch.setattr(procs, "available_cores", lambda: 2)

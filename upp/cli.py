@@ -57,7 +57,7 @@ def _train(cfg: DictConfig) -> float | None:
 
 @hydra.main(config_path=CONFIG_DIR, config_name="collect", version_base="1.3")
 def _collect(cfg: DictConfig) -> None:
-    from upp.data.collect import collect
+    from upp.collect.collect import collect
 
     collect(cfg)
 

@@ -4,7 +4,7 @@ is logged.
 :func:`die_with_parent` is for the first line of a worker (a pool's ``initializer``): a parent
 killed by SIGKILL runs no cleanup, and a worker blocked on its task queue would otherwise wait
 forever (it holds that queue's write end itself, so it never sees end-of-file). Collection workers
-(:mod:`upp.data.collect`) use it; evaluation's vector-env workers can (gymnasium's
+(:mod:`upp.collect.collect`) use it; evaluation's vector-env workers can (gymnasium's
 ``AsyncVectorEnv`` workers see their pipe close when the parent dies, and exit after the step they
 are in).
 

@@ -31,7 +31,7 @@ expert:
   contact_jitter_m: 0.008  # varied contact points
   path_jitter: 0.25        # either way round an obstacle when about equally short
 
-# Policy takeover (DAgger-style recovery demonstrations, upp.data.takeover): this checkpoint (or
+# Policy takeover (DAgger-style recovery demonstrations, upp.collect.takeover): this checkpoint (or
 # exported .pt) drives the first min_steps..max_steps control steps of each episode, then the expert
 # takes over; only the expert's part is recorded. Collect into its own dataset (name=...), then
 # train with data.extra_roots=[<that dataset>].

@@ -22,7 +22,7 @@ from upp import keys
 from upp.prompt import GOAL_DIM
 
 GoalImageFn = Callable[[Any, dict[str, Any]], np.ndarray]
-"""(PushEnv after reset, reset info) -> goal image (H, W, 3) uint8 (see upp.eval.goal_image)."""
+"""(PushEnv after reset, reset info) -> goal image (H, W, 3) uint8 (see upp.sim.experts.goal_image)."""
 
 
 @dataclass(frozen=True)

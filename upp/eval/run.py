@@ -50,8 +50,8 @@ def suite_episodes(
 
 def make_eval_env(env_config: Any, conditioning: str, video_dir: str | None) -> EvalEnv:
     """One EvalEnv slot (module-level so that worker processes can build it)."""
-    from upp.eval.goal_image import expert_goal_image
     from upp.sim.env import PushEnv
+    from upp.sim.experts.goal_image import expert_goal_image
 
     parent = multiprocessing.parent_process()
     if parent is not None:

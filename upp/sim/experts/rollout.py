@@ -75,7 +75,7 @@ def run_expert_episode(
     the episode terminates or is truncated. With ``record`` the camera images are rendered and
     every (observation, action) pair kept; without, only the physics runs (``step_state``).
 
-    ``lead_in`` (e.g. :class:`upp.data.takeover.PolicyLeadIn`) drives first; the expert then
+    ``lead_in`` (e.g. :class:`upp.collect.takeover.PolicyLeadIn`) drives first; the expert then
     re-plans from the state it was left in, and only the expert's part is recorded and measured.
     An episode that ends during the lead-in is a failure ("ended during the lead-in").
     """

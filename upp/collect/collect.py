@@ -9,7 +9,7 @@ order. Workers return episode arrays; the parent process owns the one
 scene seed and the skill as the LeRobot task string. Results are written in submission order, so
 the dataset does not depend on the number of workers or on their timing.
 
-Policy takeover (``takeover.checkpoint=PATH``, :mod:`upp.data.takeover`): a trained policy drives
+Policy takeover (``takeover.checkpoint=PATH``, :mod:`upp.collect.takeover`): a trained policy drives
 the first steps of every episode and the expert takes over; only the expert's part is kept, with
 the lead-in length in the episode's metadata. Collect these into their own dataset and train on
 both with ``data.extra_roots``.
@@ -143,7 +143,7 @@ def _settings(cfg: DictConfig) -> dict[str, Any]:
 
 
 def _takeover(cfg: DictConfig) -> Any:
-    from upp.data.takeover import TakeoverConfig
+    from upp.collect.takeover import TakeoverConfig
 
     node = cfg.get("takeover")
     return (
@@ -168,7 +168,7 @@ def _init_worker(
     if takeover is not None and takeover.enabled:
         import torch
 
-        from upp.data.takeover import PolicyLeadIn
+        from upp.collect.takeover import PolicyLeadIn
 
         torch.set_num_threads(1)
         lead_in = PolicyLeadIn(takeover, (int(env_config.image_height_px), int(env_config.image_width_px)))

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from tests.experts.grouping_scenes import HALF, grouping_expert
+from tests.sim.experts.grouping_scenes import HALF, grouping_expert
 from upp.sim.experts.approach import EDGE_MARGIN_M
 from upp.sim.experts.contact import face_normal
 from upp.sim.experts.geometry import Box

@@ -90,7 +90,7 @@ class PolicyLeadIn:
         if self.policy.conditioning == "prompt":
             return {keys.GOAL: info["prompt"].goal_vector()}
         if self.policy.conditioning == "goal_image":
-            from upp.eval.goal_image import expert_goal_image
+            from upp.sim.experts.goal_image import expert_goal_image
 
             return {keys.GOAL_IMAGE: expert_goal_image(env, info)}
         return {}

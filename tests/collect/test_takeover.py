@@ -11,9 +11,9 @@ import pytest
 
 from tests.hydra_utils import compose_config
 from upp import keys
-from upp.data.collect import STATE_FILE, collect
+from upp.collect.collect import STATE_FILE, collect
+from upp.collect.takeover import PolicyLeadIn, TakeoverConfig
 from upp.data.reader import LeRobotReader
-from upp.data.takeover import PolicyLeadIn, TakeoverConfig
 from upp.sim.config import EnvConfig
 from upp.sim.env import PushEnv
 from upp.sim.experts.rollout import run_expert_episode

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.experts.grouping_scenes import grouping_expert
+from tests.sim.experts.grouping_scenes import grouping_expert
 from upp.sim.experts.approach import (
     APPROACHES,
     END_COST_M,

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from tests.experts.grouping_scenes import HALF, grouping_expert
+from tests.sim.experts.grouping_scenes import HALF, grouping_expert
 from upp.sim.experts.approach import (
     GAP_M,
     LANE_MARGIN_M,

@@ -3,8 +3,8 @@
 import numpy as np
 
 from upp import keys
-from upp.eval.goal_image import expert_goal_image
 from upp.sim.env import PushEnv
+from upp.sim.experts.goal_image import expert_goal_image
 from upp.sim.scenes import scene_sampler
 
 

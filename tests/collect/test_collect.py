@@ -1,4 +1,4 @@
-"""``upp.data.collect.collect`` on the real composed ``collect`` config: a tiny dataset, resumed
+"""``upp.collect.collect.collect`` on the real composed ``collect`` config: a tiny dataset, resumed
 without duplicates, extended, and left valid by an interruption (SIGKILL mid-collection)."""
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from tests.conftest import REPO_ROOT
 from tests.hydra_utils import compose_config
 from tests.proc_utils import alive, wait_gone
 from upp import keys
+from upp.collect.collect import STATE_FILE, collect, skill_plans
 from upp.data.atomic import recover
-from upp.data.collect import STATE_FILE, collect, skill_plans
 from upp.data.reader import DatasetError, LeRobotReader
 
 # Small images and the fast codec keep this under a minute; the pipeline is the one of the paper preset.
@@ -103,7 +103,7 @@ import sys
 sys.path.insert(0, {repo!r})
 from tests.hydra_utils import compose_config
 from tests.proc_utils import alive, wait_gone
-from upp.data.collect import collect
+from upp.collect.collect import collect
 from pathlib import Path
 root = Path({root!r})
 collect(compose_config("collect", [f"output_dir={{root}}", *{fast!r}, "workers=0", "collect.episodes.displacement=6"],

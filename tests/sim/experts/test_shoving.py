@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from tests.experts.grouping_scenes import CFG, HALF, grouping_expert
+from tests.sim.experts.grouping_scenes import CFG, HALF, grouping_expert
 from upp.sim.experts import make_expert
 from upp.sim.experts.base import SHOVE_EDGE_M, SHOVE_M, _Plan
 from upp.sim.experts.config import PushIntent

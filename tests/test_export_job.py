@@ -200,32 +200,16 @@ def test_deploy_script_runs_the_exported_file_in_push_env(tiny_checkpoint: Path,
 def test_deploy_runner_never_sends_nan_or_a_pose_outside_the_box(
     tiny_checkpoint: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ):
-    from upp.sim.env import PushEnv
 
     out = tmp_path / "policy.pt"
     export_from_config(
         compose_config("export", [f"checkpoint={tiny_checkpoint}", f"output={out}"], output_dir=tmp_path)
     )
+    from tests.runtime.wild import record_env_commands, wild_loader
+
     script = _load_script("deploy_exported")
-    load = script.load_policy_file
-
-    def wild(path):
-        policy = load(path)
-        fn = policy.chunk_fn
-
-        def chunk(batch, noise):
-            actions = fn(batch, noise).clone()
-            actions[:, 0::2] = float("nan")
-            actions[:, 1::2, :2] = torch.tensor([1000.0, -1000.0])  # 1 km outside the box
-            return actions
-
-        policy.chunk_fn = chunk
-        return policy
-
-    sent = []
-    step = PushEnv.step
-    monkeypatch.setattr(script, "load_policy_file", wild)
-    monkeypatch.setattr(PushEnv, "step", lambda self, a: (sent.append(np.array(a)), step(self, a))[1])
+    monkeypatch.setattr(script, "load_policy_file", wild_loader(script.load_policy_file))
+    sent = record_env_commands(monkeypatch)
     result = script.main([str(out), "--time-limit", "0.5"])
     assert sent and all(np.isfinite(a).all() and 0.15 <= a[0] <= 0.45 and -0.30 <= a[1] <= 0.30 for a in sent)
     assert result["guard"]["rejected_nonfinite"] > 0 and result["guard"]["clipped_workspace"] > 0

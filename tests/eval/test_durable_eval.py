@@ -12,8 +12,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
-import torch
 
 from tests.hydra_utils import compose_config
 from upp.eval.run import evaluate
@@ -63,29 +63,12 @@ def test_a_policy_emitting_nan_or_far_poses_is_held_by_the_guard(
     tiny_checkpoint: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ):
     import upp.eval.run as run
-    from upp.sim.env import PushEnv
+    from tests.runtime.wild import record_env_commands, wild_loader
 
-    load = run.load_policy_file
-
-    def wild(*args, **kwargs):
-        policy = load(*args, **kwargs)
-        fn = policy.chunk_fn
-
-        def chunk(batch, noise):
-            out = fn(batch, noise).clone()
-            out[:, 0::2] = float("nan")
-            out[:, 1::2, :3] = torch.tensor([1000.0, -1000.0, 7.0])
-            return out
-
-        policy.chunk_fn = chunk
-        return policy
-
-    sent = []
-    step = PushEnv.step
-    monkeypatch.setattr(run, "load_policy_file", wild)
-    monkeypatch.setattr(PushEnv, "step", lambda self, a: (sent.append(a.copy()), step(self, a))[1])
+    monkeypatch.setattr(run, "load_policy_file", wild_loader(run.load_policy_file))
+    sent = record_env_commands(monkeypatch)
     result = _run(tiny_checkpoint, tmp_path, "n_envs=1", "suite.episodes_per_setting=1")
-    assert sent and all(torch.isfinite(torch.as_tensor(a)).all() for a in sent)
+    assert sent and all(np.isfinite(a).all() for a in sent)
     box = result["guard"]["config"]
     assert all(
         box["workspace_x_m"][0] <= a[0] <= box["workspace_x_m"][1] and a[2] <= box["z_m"][1] for a in sent

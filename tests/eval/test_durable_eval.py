@@ -126,3 +126,9 @@ def test_resume_refuses_another_evaluation_in_the_same_directory(tiny_checkpoint
     _run(tiny_checkpoint, tmp_path, "n_envs=1", "suite.episodes_per_setting=1")
     with pytest.raises(ValueError, match="noise_seed"):
         _run(tiny_checkpoint, tmp_path, "n_envs=1", "suite.episodes_per_setting=1", "noise_seed=5")
+
+
+def test_resume_refuses_other_env_settings_in_the_same_directory(tiny_checkpoint: Path, tmp_path: Path):
+    _run(tiny_checkpoint, tmp_path, "n_envs=1", "suite.episodes_per_setting=1")
+    with pytest.raises(ValueError, match="'env'"):
+        _run(tiny_checkpoint, tmp_path, "n_envs=1", "suite.episodes_per_setting=1", "env.time_limit_s=0.7")

@@ -168,6 +168,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         "num_inference_steps": policy.describe.get("num_inference_steps"),
         "n_action_steps": policy.n_action_steps,
         "guard": guard_config_dict(guard),
+        "env": dataclasses.asdict(env_config),  # a resume with other env settings would mix two
     }
     store = EpisodeLog(out / f"episodes_{name}.jsonl", header)
     todo = [e for e in episodes if episode_key(dataclasses.asdict(e)) not in store.records]

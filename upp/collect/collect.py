@@ -156,7 +156,11 @@ _WORKER: dict[str, Any] = {}
 
 
 def _init_worker(
-    env_config: Any, expert_config: Any, takeover: Any = None, parent_pid: int | None = None
+    env_config: Any,
+    expert_config: Any,
+    takeover: Any = None,
+    parent_pid: int | None = None,
+    guard: Any = None,
 ) -> None:
     """Per-process setup: in a worker process, exit with the parent ``parent_pid`` (even when it is
     killed); headless rendering, one env per scene preset (built lazily) and, for a takeover
@@ -171,7 +175,8 @@ def _init_worker(
         from upp.collect.takeover import PolicyLeadIn
 
         torch.set_num_threads(1)
-        lead_in = PolicyLeadIn(takeover, (int(env_config.image_height_px), int(env_config.image_width_px)))
+        hw = (int(env_config.image_height_px), int(env_config.image_width_px))
+        lead_in = PolicyLeadIn(takeover, hw, guard=guard)
     _WORKER.update(
         env_config=env_config, expert_config=expert_config, envs={}, takeover=takeover, lead_in=lead_in
     )
@@ -302,15 +307,16 @@ def _collect_into(
 
     inflight = dict.fromkeys(have, 0)
     takeover = _takeover(cfg)
+    guard = instantiate(cfg.guard) if cfg.get("guard") is not None else None  # the policy's commands
     if workers == 0:
-        _init_worker(env_config, expert_config, takeover)
+        _init_worker(env_config, expert_config, takeover, guard=guard)
         executor: cf.Executor = _InlineExecutor()
     else:
         executor = cf.ProcessPoolExecutor(
             workers,
             mp_context=mp.get_context("spawn"),
             initializer=_init_worker,
-            initargs=(env_config, expert_config, takeover, os.getpid()),
+            initargs=(env_config, expert_config, takeover, os.getpid(), guard),
         )
     pending: deque[tuple[str, int, cf.Future]] = deque()
     window = max(1, 2 * workers)

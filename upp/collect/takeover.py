@@ -22,6 +22,7 @@ import numpy as np
 
 from upp import keys
 from upp.runtime.controller import env_tensor
+from upp.runtime.guard import GuardConfig
 
 LeadInResult = tuple[dict[str, np.ndarray], dict[str, Any], bool]
 """(observation, info, ended): the env's state when the expert takes over; ``ended`` if the episode
@@ -68,10 +69,16 @@ class PolicyLeadIn:
         env_image_hw: the collection env's camera size; a policy that reads images must have been
             trained at it (prompt pixels and images would not match otherwise).
         device: where the policy runs.
+        guard: the motion guard's limits for the policy's commands (``conf/guard``; None: defaults).
     """
 
-    def __init__(self, config: TakeoverConfig, env_image_hw: tuple[int, int], device: str = "cpu") -> None:
-        from upp.runtime.guard import GuardConfig
+    def __init__(
+        self,
+        config: TakeoverConfig,
+        env_image_hw: tuple[int, int],
+        device: str = "cpu",
+        guard: GuardConfig | None = None,
+    ) -> None:
         from upp.runtime.loading import load_policy_file
 
         if not config.enabled:
@@ -84,7 +91,7 @@ class PolicyLeadIn:
                 f"takeover policy {config.checkpoint!r} reads {self.policy.image_hw} images but the "
                 f"collection env renders {tuple(env_image_hw)}; collect at the policy's resolution"
             )
-        self.controller = self.policy.controller(1, device, GuardConfig())
+        self.controller = self.policy.controller(1, device, guard if guard is not None else GuardConfig())
 
     def _goal(self, env: Any, info: dict[str, Any]) -> dict[str, np.ndarray]:
         if self.policy.conditioning == "prompt":

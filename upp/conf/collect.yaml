@@ -7,6 +7,7 @@ defaults:
   - _self_
   - paths: default
   - env: default
+  - guard: default
   - collect: small
   - hydra: default
 

@@ -1,4 +1,3 @@
 """Demonstration data, a pure dataset library: LeRobot v3.0 datasets (write, read, validate),
 frame caches, training windows, statistics, the DataModule. It imports neither the simulator nor
 evaluation; collection is ``upp.collect``. Reference: docs/data.md."""
-

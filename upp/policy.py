@@ -384,5 +384,7 @@ class Policy(nn.Module):
                 self.observation_keys,
             )
             for s in range(b):
-                self._controller.reset(s, {k: obs[k][s] for k in self.goal_keys})
+                self._controller.reset(s, {})
+        for s in range(b):  # the goal as given with this observation
+            self._controller.set_goal(s, {k: obs[k][s] for k in self.goal_keys})
         return self._controller.act(obs).to(self._device(), torch.float32)

@@ -91,6 +91,11 @@ class RecedingHorizonController:
         if self.guards is not None:
             self.guards[slot].reset()
 
+    def set_goal(self, slot: int, goal: Mapping[str, Tensor]) -> None:
+        """Replace the slot's goal entries for the chunks it predicts from now on (history and
+        queued actions stay)."""
+        self._goal[slot] = dict(goal)
+
     def guard_report(self, slot: int) -> dict[str, int]:
         """The slot's guard counts since its last reset (empty without a guard)."""
         return self.guards[slot].report() if self.guards is not None else {}

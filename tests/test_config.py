@@ -36,6 +36,7 @@ GROUP_ROOTS = {
     "collect": "collect",
     "eval/suite": "eval",
     "guard": "eval",
+    "expert": "collect",
 }
 # Groups placed at another package than their path in their root's defaults list.
 PACKAGES = {"eval/suite": "suite"}

@@ -3,8 +3,8 @@
 :func:`schema` mirrors a frozen config dataclass (``upp.sim.config.EnvConfig``, its nested camera,
 gripper, threshold ... configs, ``upp.runtime.guard.GuardConfig``) as a dataclass Hydra can store:
 the same fields, types and defaults, plus the ``_target_`` that builds the real class.
-:func:`register` stores them in Hydra's ConfigStore (group ``env`` as ``schema``, group ``guard``
-as ``schema``), so the YAML files of those groups list only what differs from the defaults, every
+:func:`register` stores them in Hydra's ConfigStore (groups ``env``, ``guard`` and ``expert``, each as
+``schema``), so the YAML files of those groups list only what differs from the defaults, every
 key exists for command-line overrides, and a wrongly typed value (``env.time_limit_s=abc``) is
 Hydra's own typed error naming the key. The entry points and the tests' composer call
 :func:`register` before composing.
@@ -65,7 +65,9 @@ def register() -> None:
     """Store the schemas in Hydra's ConfigStore (idempotent)."""
     from upp.runtime.guard import GuardConfig
     from upp.sim.config import EnvConfig
+    from upp.sim.experts.config import ExpertConfig
 
     store = ConfigStore.instance()
     store.store(group="env", name="schema", node=schema(EnvConfig))
     store.store(group="guard", name="schema", node=schema(GuardConfig))
+    store.store(group="expert", name="schema", node=schema(ExpertConfig))

@@ -50,7 +50,7 @@ log = logging.getLogger(__name__)
 
 STATE_FILE = "meta/upp_collection.json"
 """Collection provenance kept with the dataset: settings, and the seeds whose episode failed."""
-RESUME_KEYS = ("scenes", "seed_offset", "env", "expert", "takeover")
+RESUME_KEYS = ("env_version", "scenes", "seed_offset", "env", "expert", "takeover")
 """Settings a resumed collection must share with the dataset (episode counts may grow)."""
 
 
@@ -129,7 +129,10 @@ class CollectionState:
 def _settings(cfg: DictConfig) -> dict[str, Any]:
     """What defines the dataset's distribution (compared on resume), plus the episode counts.
     ``takeover`` only when a policy drives first (datasets without one record none)."""
+    from upp.sim.env import ENV_VERSION
+
     settings = {
+        "env_version": ENV_VERSION,
         "scenes": OmegaConf.to_container(cfg.collect.scenes, resolve=True),
         "episodes": OmegaConf.to_container(cfg.collect.episodes, resolve=True),
         "seed_offset": int(cfg.seed_offset),

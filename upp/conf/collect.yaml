@@ -8,6 +8,7 @@ defaults:
   - paths: default
   - env: default
   - guard: default
+  - expert: default
   - collect: small
   - hydra: default
 
@@ -23,14 +24,6 @@ seed_offset: 0
 max_attempts_factor: 3
 progress: true
 robot_type: upp_sim_omy
-
-expert:
-  _target_: upp.sim.experts.ExpertConfig
-  max_speed_m_s: 0.10      # operator-like EE speed bound
-  max_accel_m_s2: 0.40
-  push_speed_m_s: 0.07
-  contact_jitter_m: 0.008  # varied contact points
-  path_jitter: 0.25        # either way round an obstacle when about equally short
 
 # Policy takeover (DAgger-style recovery demonstrations, upp.collect.takeover): this checkpoint (or
 # exported .pt) drives the first min_steps..max_steps control steps of each episode, then the expert

@@ -126,10 +126,10 @@ def test_collect_and_evaluate_warn(monkeypatch, caplog, tmp_path: Path):
         )
         with pytest.raises(ValueError, match="max_attempts_factor"):
             collect(cfg)
-        cfg = compose_config("eval", [f"checkpoint={tmp_path / 'none.ckpt'}", "n_envs=2"], tmp_path)
+        cfg = compose_config("eval", [f"checkpoint={tmp_path / 'none.ckpt'}", "n_envs=3"], tmp_path)
         with pytest.raises(FileNotFoundError):
             evaluate(cfg)
     messages = [r.getMessage() for r in caplog.records]
     assert len(messages) == 2
     assert messages[0].startswith("workers=3 runs 3 busy processes on 2 cores")
-    assert messages[1].startswith("n_envs=2 runs 3 busy processes on 2 cores")  # 2 envs + the policy
+    assert messages[1].startswith("n_envs=3 runs 3 busy processes on 2 cores")

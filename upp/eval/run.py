@@ -137,7 +137,9 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     from upp.sim.env import ENV_VERSION
 
     t0 = time.time()
-    warn_oversubscription("n_envs", int(cfg.n_envs), extra=1 if int(cfg.n_envs) > 1 else 0)  # + the policy
+    # The policy process waits while the envs step (and they wait for it), so it is not counted:
+    # the default n_envs=2 on 2 cores is the measured sweet spot, n_envs above the cores is not.
+    warn_oversubscription("n_envs", int(cfg.n_envs))
     if cfg.get("torch_threads"):
         torch.set_num_threads(int(cfg.torch_threads))
     policy = load_policy_file(

@@ -21,6 +21,7 @@ from upp.sim.experts.approach import (
     STAGING_M,
     Approach,
 )
+from upp.sim.experts.config import GroupingMode
 from upp.sim.experts.grouping import (
     END_CLEAR_M,
     END_SHIFT_MAX_M,
@@ -41,7 +42,7 @@ def test_an_approach_refused_at_its_staging_point_is_given_up():
     poses = [[0.30, 0.0, 0.0], [0.30, staging_y, 0.0], [0.42, 0.07, 0.0]]
     for seed in range(3):
         expert, state = grouping_expert(poses, seed)
-        expert.approach, expert.mode = Approach(1.0), "transport"
+        expert.approach, expert.mode = Approach(1.0), GroupingMode.TRANSPORT
         assert not expert.ways.ready(state, state.box(1), Approach(1.0))[0]
         expert.intent(state)
         assert Approach(1.0) in expert.blocked
@@ -56,19 +57,19 @@ def test_a_block_already_on_another_way_in_takes_that_approach():
     assert out_m < PRESS_OUT_M
     for seed in range(3):
         expert, state = grouping_expert([[0.30, 0.0, 0.0], [0.30, -(SLOT_Y_M + out_m), 0.0]], seed)
-        expert.approach, expert.mode = Approach(1.0), "transport"
+        expert.approach, expert.mode = Approach(1.0), GroupingMode.TRANSPORT
         intent = expert.intent(state)
         assert expert.approach == Approach(-1.0)
-        assert expert.mode == "press"
+        assert expert.mode == GroupingMode.PRESS
         assert float(intent.direction @ np.array([0.0, 1.0])) > 0.9  # towards the target
         assert expert.stats.replans["approach_adopted"] == 1
 
 
 def test_a_block_on_its_own_way_in_keeps_its_approach():
     expert, state = grouping_expert([[0.30, 0.0, 0.0], [0.30, SLOT_Y_M + 0.04, 0.0]])
-    expert.approach, expert.mode = Approach(1.0), "transport"
+    expert.approach, expert.mode = Approach(1.0), GroupingMode.TRANSPORT
     expert.intent(state)
-    assert expert.approach == Approach(1.0) and expert.mode == "press"
+    assert expert.approach == Approach(1.0) and expert.mode == GroupingMode.PRESS
     assert "approach_adopted" not in expert.stats.replans
 
 
@@ -84,10 +85,10 @@ def test_a_turned_block_on_an_end_approach_is_pursued_clear_of_the_target_end():
     for yaw_deg in (7.0, -7.0, 20.0, 0.0):
         yaw = math.radians(yaw_deg)
         expert, state = grouping_expert([[0.18, 0.0, 0.0], [0.18 + out_m, SLOT_Y_M, yaw]])
-        expert.approach, expert.mode = Approach(1.0, 1.0), "transport"
+        expert.approach, expert.mode = Approach(1.0, 1.0), GroupingMode.TRANSPORT
         goal, way_out = expert.ways.slot(state, expert.approach)
         intent = expert.intent(state)
-        assert expert.mode == "pursue"
+        assert expert.mode == GroupingMode.PURSUE
         reach_m = HALF[0] * abs(math.sin(yaw)) - HALF[1] * (1.0 - math.cos(yaw))
         shift_m = float(np.clip(reach_m - GAP_M + END_CLEAR_M, 0.0, END_SHIFT_MAX_M))
         out_now = float((state.box(1).center - goal) @ way_out)
@@ -110,9 +111,9 @@ def test_an_end_approach_whose_trailing_end_is_out_of_reach_is_not_pursued(hidde
     approach = Approach(1.0, 1.0)
     assert expert.ways.ready(state, state.box(1), approach)[0]  # on the line, its lane clear
     assert not expert._ready(state, state.box(1), approach)[0]
-    expert.approach, expert.mode = approach, "transport"
+    expert.approach, expert.mode = approach, GroupingMode.TRANSPORT
     expert.intent(state)
-    assert expert.mode not in ("pursue", "press")
+    assert expert.mode not in (GroupingMode.PURSUE, GroupingMode.PRESS)
     # with the third block gone (or the scene moved in), the same block is pursued
     inner = [[0.22, 0.0, 0.0], [0.34, SLOT_Y_M, 0.0]]
     expert, state = grouping_expert(inner)
@@ -129,9 +130,9 @@ def test_a_pursued_block_just_outside_the_funnel_is_kept_on_its_way_in_for_a_whi
         expert.approach = Approach(1.0)
         assert not expert.ways.ready(state, src, Approach(1.0))[0]
         assert expert.ways.ready(state, src, Approach(1.0), FUNNEL_KEEP_M)[0]
-        expert.mode = "transport"  # (a block not yet pursued is not let in)
+        expert.mode = GroupingMode.TRANSPORT  # (a block not yet pursued is not let in)
         assert not expert._on_way_in(state, src)[0]
-        expert.mode = "pursue"
+        expert.mode = GroupingMode.PURSUE
         kept = [expert._on_way_in(state, src)[0] for _ in range(FUNNEL_KEEP_TICKS + 5)]
         assert kept == [True] * FUNNEL_KEEP_TICKS + [False] * 5
         with pytest.raises(ValueError, match="slack_m"):
@@ -146,7 +147,7 @@ def _pursued_end_on(expert, state, lead_gap_m: float, off_m: float):
     goal, _ = expert.ways.slot(state, approach)
     x_m = float(state.object_poses[0, 0]) + 2 * HALF[0] + lead_gap_m
     moved = state.with_pose(1, x_m, float(goal[1]) - off_m, 0.0)
-    expert.approach, expert.mode = approach, "transport"
+    expert.approach, expert.mode = approach, GroupingMode.TRANSPORT
     return expert.intent(moved)
 
 
@@ -159,13 +160,13 @@ def test_an_end_on_block_offset_towards_the_target_steps_sideways_before_reachin
     for seed in range(3):
         expert, state = grouping_expert([[0.19, 0.0, 0.0], [0.3, 0.3, 0.0]], seed)
         step = _pursued_end_on(expert, state, 0.01, offset_m)
-        assert expert.mode == "pursue" and step.sides_only
+        assert expert.mode == GroupingMode.PURSUE and step.sides_only
         assert np.allclose(step.direction, [0.0, 1.0])
         assert step.progress_m == pytest.approx(offset_m)
         assert expert.stats.replans["side_step"] == 1
         for lead_gap_m, off_m in ((0.01, 0.0), (0.05, offset_m)):
             along = _pursued_end_on(expert, state, lead_gap_m, off_m)
-            assert expert.mode == "pursue" and float(along.direction[0]) < -0.9
+            assert expert.mode == GroupingMode.PURSUE and float(along.direction[0]) < -0.9
         assert expert.stats.replans["side_step"] == 1
 
 

@@ -10,7 +10,7 @@ import numpy as np
 from tests.sim.experts.grouping_scenes import CFG, HALF, grouping_expert
 from upp.sim.experts import make_expert
 from upp.sim.experts.base import SHOVE_EDGE_M, SHOVE_M, _Plan
-from upp.sim.experts.config import PushIntent
+from upp.sim.experts.config import Phase, PushIntent
 from upp.sim.experts.contact import Contact
 from upp.sim.experts.state import PlanarState
 
@@ -46,11 +46,11 @@ def test_a_push_that_shoves_another_block_off_the_workspace_is_broken_off():
     )
     assert not inner._shoving_off(inner_state)
     # Under way, the push retreats and says why.
-    expert.phase = "push"
+    expert.phase = Phase.PUSH
     box = shoved.box(1)
     expert.plan = _Plan(Contact(2, 0.0), [shoved.ee_xy_m], 0.0, np.array([box.x, box.y, box.theta]), 0.0)
     assert expert._push(shoved, PushIntent(np.array([1.0, 0.0]), 0.05, 0.1)) is None
-    assert expert.phase == "retreat" and expert.stats.replans["shoving_off"] == 1
+    assert expert.phase == Phase.RETREAT and expert.stats.replans["shoving_off"] == 1
 
 
 def test_only_grouping_guards_against_shoving():

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from upp.sim.experts.config import ExpertConfig, PushIntent
+from upp.sim.experts.config import ExpertConfig, Phase, PushIntent
 from upp.sim.experts.contact import (
     END_FACES,
     Contact,
@@ -151,7 +151,7 @@ class PushingExpert(ABC):
         self.task = task
         self.tracker = SmoothTracker(self.limits, state.ee_xy_m, state.ee_yaw_rad)
         self.nominal_yaw = state.ee_yaw_rad
-        self.phase = "approach"
+        self.phase = Phase.APPROACH
         self.plan: _Plan | None = None
         self.retreat_target: np.ndarray | None = None
         self.avoid_faces: set[int] = set()
@@ -182,13 +182,13 @@ class PushingExpert(ABC):
 
     # ----------------------------------------------------------------- phases
     def _target(self, state: PlanarState, intent: PushIntent) -> tuple[np.ndarray, float, float]:
+        handlers = {
+            Phase.APPROACH: lambda: self._approach(state, intent),
+            Phase.PUSH: lambda: self._push(state, intent),
+            Phase.RETREAT: lambda: self._retreat(state),
+        }
         for _ in range(3):  # a phase may hand over to another within the tick
-            if self.phase == "approach":
-                out = self._approach(state, intent)
-            elif self.phase == "push":
-                out = self._push(state, intent)
-            else:
-                out = self._retreat(state)
+            out = handlers[self.phase]()
             if out is not None:
                 return out
         # Nothing feasible this tick: hold still and try again next tick.
@@ -204,7 +204,7 @@ class PushingExpert(ABC):
         moved = float(np.linalg.norm(p - self.recovery_from))
         if moved > self.cfg.recovery_push_m or self.recovery_dir is None:
             self.recovery_from = None
-            if self.phase == "push":
+            if self.phase == Phase.PUSH:
                 self._start_retreat(state, "recovered")
             return None
         return PushIntent(self.recovery_dir, self.cfg.engage_speed_m_s, self.cfg.recovery_push_m - moved)
@@ -328,12 +328,12 @@ class PushingExpert(ABC):
             )
         self.retreat_target = self.workspace.clip(self.tracker.xy + away * self.cfg.retreat_m)
         self.plan = None
-        self.phase = "retreat"
+        self.phase = Phase.RETREAT
 
     def _retreat(self, state: PlanarState) -> tuple[np.ndarray, float, float] | None:
         assert self.tracker is not None and self.retreat_target is not None
         if np.linalg.norm(self.tracker.xy - self.retreat_target) < 0.005:
-            self.phase = "approach"
+            self.phase = Phase.APPROACH
             return None
         return self.retreat_target, self.tracker.yaw, self.cfg.engage_speed_m_s
 
@@ -370,7 +370,7 @@ class PushingExpert(ABC):
         while len(wps) > 1 and np.linalg.norm(self.tracker.xy - wps[0]) < self.cfg.waypoint_switch_m:
             wps.pop(0)
         if len(wps) == 1 and np.linalg.norm(self.tracker.xy - wps[0]) < 0.008:
-            self.phase = "push"
+            self.phase = Phase.PUSH
             self._push_start_xy = state.object_poses[:, :2].copy()
             self._best_progress = math.inf
             self._ticks_since_progress = 0

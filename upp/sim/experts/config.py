@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 
@@ -89,3 +90,23 @@ class PushIntent:
     progress_m: float
     rotation_rad: float | None = None
     sides_only: bool = False
+
+
+class Phase(StrEnum):
+    """The shared push machine's phases (``PushingExpert``): travel to a pre-contact pose, push,
+    back off (after a stall, a bad contact or a guard) and approach again."""
+
+    APPROACH = "approach"
+    PUSH = "push"
+    RETREAT = "retreat"
+
+
+class GroupingMode(StrEnum):
+    """What the grouping expert is doing with the source block (``GroupingExpert``)."""
+
+    UNDECIDED = ""  # chosen afresh on the next tick
+    TURN = "turn"  # aligning the block's yaw with the target's
+    PRESS = "press"  # the last centimetres against the target
+    PURSUE = "pursue"  # the block is on its way in: follow it
+    REPOSITION = "reposition"  # a push that frees a block stuck at the edge
+    TRANSPORT = "transport"  # along a planned route to the target's end

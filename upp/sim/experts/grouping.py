@@ -48,7 +48,7 @@ import numpy as np
 
 from upp.sim.experts.approach import APPROACHES, EDGE_MARGIN_M, GAP_M, Approach, WayIns
 from upp.sim.experts.base import PushingExpert
-from upp.sim.experts.config import PushIntent
+from upp.sim.experts.config import GroupingMode, PushIntent
 from upp.sim.experts.contact import END_FACES, Contact, ee_pose_at, face_normal, max_offset
 from upp.sim.experts.geometry import Box, angle_diff_mod_pi, box_gap, perp, unit
 from upp.sim.experts.planner import path_length
@@ -168,7 +168,7 @@ class GroupingExpert(PushingExpert):
             self.approach = Approach(min(sides, key=sides.__getitem__))
         self.route: list[np.ndarray] | None = None
         self.blocked: set[Approach] = set()
-        self.mode = ""
+        self.mode = GroupingMode.UNDECIDED
         self.turn_sign = 1.0
         self.turn_flips = 0  # times the current turn was switched to the other side
         self.transport_axis: int | None = None
@@ -205,9 +205,9 @@ class GroupingExpert(PushingExpert):
         goal, way_out = self.ways.slot(state, self.approach)
         staging = goal + way_out * self.approach.staging_m
         turn = angle_diff_mod_pi(self._reference_yaw(src, tgt.theta), src.theta)
-        if abs(turn) > TURN_RAD[0] or (self.mode == "turn" and abs(turn) > TURN_RAD[1]):
-            if self.mode != "turn":
-                self.mode, self.turn_flips = "turn", 0
+        if abs(turn) > TURN_RAD[0] or (self.mode == GroupingMode.TURN and abs(turn) > TURN_RAD[1]):
+            if self.mode != GroupingMode.TURN:
+                self.mode, self.turn_flips = GroupingMode.TURN, 0
                 self.turn_sign = self._turn_sign(state, src, staging)
             elif self.turn_flips < TURN_FLIPS_MAX and self._turn_runs_off(src):
                 self.stats.count("turn_flipped")
@@ -220,19 +220,19 @@ class GroupingExpert(PushingExpert):
         if ready:
             self.route = None
             if out < PRESS_OUT_M and abs(lateral) < PRESS_ALONG_M:
-                self.mode = "press"
+                self.mode = GroupingMode.PRESS
                 return self._press(src, goal, way_out, out, lateral, turn)
-            self.mode = "pursue"
+            self.mode = GroupingMode.PURSUE
             shift = self._corner_clearance(tgt, src, turn)
             lateral -= float(shift @ perp(way_out))
             step = self._side_step(tgt, src, goal + shift, out, turn)
             return step or self._pursue(src, goal + shift, way_out, out, lateral, turn)
-        if self.mode == "reposition":
+        if self.mode == GroupingMode.REPOSITION:
             step = self._repositioning(src, turn)
             if step is not None:
                 return step
-        if self.mode != "transport":
-            self.mode, self.route = "transport", None  # (re-)enter: plan a new route
+        if self.mode != GroupingMode.TRANSPORT:
+            self.mode, self.route = GroupingMode.TRANSPORT, None  # (re-)enter: plan a new route
             self.transport_axis = None
             self._reconsider(state)
         elif self.detour is None and np.linalg.norm(src.center - staging) < STAGED_M:
@@ -250,7 +250,7 @@ class GroupingExpert(PushingExpert):
         """:meth:`WayIns.ready` of the chosen approach, a block being pursued kept on it within
         ``FUNNEL_KEEP_M`` more of the funnel for ``FUNNEL_KEEP_TICKS`` ticks at most."""
         ready = self._ready(state, src, self.approach)
-        if ready[0] or self.mode not in ("pursue", "press"):
+        if ready[0] or self.mode not in (GroupingMode.PURSUE, GroupingMode.PRESS):
             self.funnel_kept = 0
             return ready
         kept = self._ready(state, src, self.approach, FUNNEL_KEEP_M)
@@ -305,7 +305,7 @@ class GroupingExpert(PushingExpert):
         self.stats.count("reposition")
         self.repositions += 1
         self.reposition_starts.append(src.center)
-        self.mode, self.reposition, self.reposition_ticks = "reposition", (src.center, push), 0
+        self.mode, self.reposition, self.reposition_ticks = GroupingMode.REPOSITION, (src.center, push), 0
         return self._repositioning(src, turn)
 
     def _start_detour(self, state: PlanarState, src: Box, face: int) -> PushIntent | None:
@@ -323,7 +323,7 @@ class GroupingExpert(PushingExpert):
         self.detour = detour_yaw(src, face_normal(src, face), self.workspace, reach_m)
         self.detours, self.detour_ticks = self.detours + 1, 0
         self.stats.count("detour")
-        self.mode, self.route, self.transport_axis = "", None, None
+        self.mode, self.route, self.transport_axis = GroupingMode.UNDECIDED, None, None
         return self.intent(state)
 
     def _reference_yaw(self, src: Box, target_yaw: float) -> float:
@@ -365,7 +365,7 @@ class GroupingExpert(PushingExpert):
             # Transport resumes along a new route, pushed along the axis just freed (taken again
             # at once, the block was carried back to where that face was out of reach).
             self.transport_axis = self.reposition[1].freed_axis
-        self.reposition, self.mode, self.route = None, "transport", None
+        self.reposition, self.mode, self.route = None, GroupingMode.TRANSPORT, None
         return None
 
     def _along_axis(self, state: PlanarState, src: Box, intent: PushIntent, turn: float) -> PushIntent:
@@ -465,10 +465,10 @@ class GroupingExpert(PushingExpert):
     def alternative_intent(self, state: PlanarState) -> PushIntent | None:
         """Turning: if the preferred side cannot be reached, turn the block from the other one;
         pressing: if no long side suits, push on any face."""
-        if self.mode == "turn":
+        if self.mode == GroupingMode.TURN:
             self.turn_sign = -self.turn_sign
             return self.intent(state)
-        if self.mode == "press":
+        if self.mode == GroupingMode.PRESS:
             intent = self.intent(state)
             return PushIntent(intent.direction, intent.speed_m_s, intent.progress_m, intent.rotation_rad)
         return None

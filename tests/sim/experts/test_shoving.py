@@ -9,9 +9,10 @@ import numpy as np
 
 from tests.sim.experts.grouping_scenes import CFG, HALF, grouping_expert
 from upp.sim.experts import make_expert
-from upp.sim.experts.base import SHOVE_EDGE_M, SHOVE_M, _Plan
 from upp.sim.experts.config import Phase, PushIntent
 from upp.sim.experts.contact import Contact
+from upp.sim.experts.contact_planning import ContactPlan
+from upp.sim.experts.guards import SHOVE_EDGE_M, SHOVE_M
 from upp.sim.experts.state import PlanarState
 
 X_MAX = CFG.workspace_x_m[1]
@@ -48,7 +49,9 @@ def test_a_push_that_shoves_another_block_off_the_workspace_is_broken_off():
     # Under way, the push retreats and says why.
     expert.phase = Phase.PUSH
     box = shoved.box(1)
-    expert.plan = _Plan(Contact(2, 0.0), [shoved.ee_xy_m], 0.0, np.array([box.x, box.y, box.theta]), 0.0)
+    expert.plan = ContactPlan(
+        Contact(2, 0.0), [shoved.ee_xy_m], 0.0, np.array([box.x, box.y, box.theta]), 0.0
+    )
     assert expert._push(shoved, PushIntent(np.array([1.0, 0.0]), 0.05, 0.1)) is None
     assert expert.phase == Phase.RETREAT and expert.stats.replans["shoving_off"] == 1
 

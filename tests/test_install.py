@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -12,10 +13,15 @@ from tests.conftest import REPO_ROOT
 
 def test_a_non_editable_install_runs_the_entry_points_from_another_directory(tmp_path: Path):
     site = tmp_path / "site"
-    # No build isolation and no dependencies: nothing is downloaded; the package itself is built
-    # from this checkout into its own folder, shadowing the editable install.
+    # A copy of what the package is built from, so that the build leaves nothing in the checkout.
+    source = tmp_path / "source"
+    shutil.copytree(REPO_ROOT / "upp", source / "upp", ignore=shutil.ignore_patterns("__pycache__"))
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(REPO_ROOT / name, source / name)
+    # No build isolation and no dependencies: nothing is downloaded; the package is built into its
+    # own folder, shadowing the editable install.
     pip = [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation"]
-    res = subprocess.run([*pip, "--target", str(site), str(REPO_ROOT)], capture_output=True, text=True)
+    res = subprocess.run([*pip, "--target", str(site), str(source)], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     assert (site / "upp" / "conf" / "train.yaml").is_file()
     elsewhere = tmp_path / "elsewhere"

@@ -18,8 +18,8 @@ from upp.sim.experts.contact import (
     push_angle,
     torque_per_offset,
 )
-from upp.sim.experts.geometry import Box, box_gap, cross2
 from upp.sim.experts.pusher import PusherFootprint
+from upp.sim.geometry import Box, box_gap, cross2
 
 FOOT = PusherFootprint.from_gripper(GripperConfig())
 

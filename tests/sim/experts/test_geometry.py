@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from upp.sim.experts.geometry import (
+from upp.sim.geometry import (
     Box,
     angle_diff_mod_pi,
     box_gap,

@@ -7,8 +7,8 @@ import itertools
 import numpy as np
 import pytest
 
-from upp.sim.experts.geometry import Box, min_clearance, segment_points
 from upp.sim.experts.planner import NoPathError, Workspace, path_length, plan_path
+from upp.sim.geometry import Box, min_clearance, segment_points
 
 WS = Workspace(0.0, 0.6, -0.3, 0.3)
 

@@ -13,10 +13,10 @@ import pytest
 from tests.sim.experts.grouping_scenes import HALF, grouping_expert
 from upp.sim.experts.approach import EDGE_MARGIN_M
 from upp.sim.experts.contact import face_normal
-from upp.sim.experts.geometry import Box
 from upp.sim.experts.grouping import TURN_EDGE_LOOK_M
 from upp.sim.experts.planner import Workspace
 from upp.sim.experts.reposition import axis_directions, detour_yaw, plan_reposition, pushing_face
+from upp.sim.geometry import Box
 
 # The source lies diagonally near the workspace's x_max (0.45 m), its +x end towards the edge:
 # moving it along its long axis away from the edge needs the face at that end, where the EE cannot

@@ -18,10 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from upp.sim.experts.displacement import find_block_route
-from upp.sim.experts.geometry import Box, perp
 from upp.sim.experts.planner import Workspace, path_length
 from upp.sim.experts.pusher import PusherFootprint
 from upp.sim.experts.state import PlanarState
+from upp.sim.geometry import Box, perp
 
 GAP_M = 0.004
 """Aimed gap between the two blocks' long sides."""

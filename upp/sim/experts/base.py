@@ -42,13 +42,12 @@ from upp.sim.experts.contact import (
     push_angle,
 )
 from upp.sim.experts.contact_planning import ContactPlan, ContactPlanning
-from upp.sim.experts.geometry import angle_diff_mod_pi, unit
 from upp.sim.experts.guards import EDGE_BAND_M, EdgeGuards
 from upp.sim.experts.motion import MotionLimits, SmoothTracker
 from upp.sim.experts.planner import Workspace
 from upp.sim.experts.pusher import PusherFootprint
 from upp.sim.experts.state import PlanarState
-from upp.sim.geometry import yaw_quat
+from upp.sim.geometry import angle_diff_mod_pi, unit, yaw_quat
 from upp.sim.spec import TaskSpec
 
 

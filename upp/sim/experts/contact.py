@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from upp.sim.experts.geometry import Box, cross2, perp
 from upp.sim.experts.pusher import PusherFootprint
+from upp.sim.geometry import Box, cross2, perp
 
 FACE_NORMALS_LOCAL = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
 SIDE_FACES: tuple[int, ...] = (1, 3)

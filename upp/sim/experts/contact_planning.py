@@ -21,9 +21,9 @@ from upp.sim.experts.contact import (
     max_offset,
     push_angle,
 )
-from upp.sim.experts.geometry import Box, cross2
 from upp.sim.experts.planner import NoPathError, plan_path
 from upp.sim.experts.state import PlanarState
+from upp.sim.geometry import Box, cross2
 
 
 @dataclass

@@ -11,9 +11,9 @@ import numpy as np
 
 from upp.sim.experts.base import PushingExpert
 from upp.sim.experts.config import PushIntent
-from upp.sim.experts.geometry import unit
 from upp.sim.experts.planner import NoPathError, Workspace, path_length, plan_path
 from upp.sim.experts.state import PlanarState
+from upp.sim.geometry import unit
 
 ROUTE_SWITCH_M = 0.03
 """Aim at the next route point once the block's centre is this close to the current one."""

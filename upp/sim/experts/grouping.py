@@ -50,10 +50,10 @@ from upp.sim.experts.approach import APPROACHES, EDGE_MARGIN_M, GAP_M, Approach,
 from upp.sim.experts.base import PushingExpert
 from upp.sim.experts.config import GroupingMode, PushIntent
 from upp.sim.experts.contact import END_FACES, Contact, ee_pose_at, face_normal, max_offset
-from upp.sim.experts.geometry import Box, angle_diff_mod_pi, box_gap, perp, unit
 from upp.sim.experts.planner import path_length
 from upp.sim.experts.reposition import Reposition, detour_yaw, plan_reposition, pushing_face
 from upp.sim.experts.state import PlanarState
+from upp.sim.geometry import Box, angle_diff_mod_pi, box_gap, perp, unit
 
 SIDE_TIE_M = 0.03
 """Route lengths to the two sides' staging points this close count as a tie (either side)."""

@@ -18,8 +18,8 @@ from upp.sim.experts.contact import (
     max_offset,
 )
 from upp.sim.experts.contact_planning import ContactPlan
-from upp.sim.experts.geometry import Box, unit
 from upp.sim.experts.state import PlanarState
+from upp.sim.geometry import Box, unit
 
 EDGE_BAND_M = 0.06
 """A block whose centre is this close to the workspace edge is recovered towards the centre."""

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from upp.sim.experts.geometry import Box, min_clearance, segment_clear
+from upp.sim.geometry import Box, min_clearance, segment_clear
 
 
 @dataclass(frozen=True)

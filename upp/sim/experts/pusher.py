@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from upp.sim.config import GripperConfig
-from upp.sim.experts.geometry import Box, box_gap
+from upp.sim.geometry import Box, box_gap
 
 
 @dataclass(frozen=True)

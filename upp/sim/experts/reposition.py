@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from upp.sim.experts.geometry import Box
 from upp.sim.experts.planner import Workspace
+from upp.sim.geometry import Box
 
 REPOSITION_STEPS_M = (0.02, 0.035, 0.05, 0.07)
 """Lengths of the repositioning pushes tried, the shortest first."""

@@ -12,8 +12,8 @@ import numpy as np
 
 from upp.sim.experts.base import PushingExpert
 from upp.sim.experts.config import PushIntent
-from upp.sim.experts.geometry import box_gap, unit
 from upp.sim.experts.state import PlanarState
+from upp.sim.geometry import box_gap, unit
 
 CLEAR_MARGIN_M = 0.03
 """Keep pushing until the clearance exceeds r by this much (the env ends the episode at r)."""

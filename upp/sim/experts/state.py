@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from upp.sim.experts.geometry import Box, boxes_from_arrays
+from upp.sim.geometry import Box, boxes_from_arrays
 
 
 @dataclass(frozen=True)

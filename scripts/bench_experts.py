@@ -7,6 +7,7 @@ writing) on a small run, and the disk size and time of the paper-size dataset ex
 
     python scripts/bench_experts.py                      # 200 scenes per skill, 2 workers
     python scripts/bench_experts.py --scenes 20 --collect-episodes 3
+    python scripts/bench_experts.py --scenes 100 --seed-offset 10000 --collect-episodes 0   # held out
 """
 
 from __future__ import annotations
@@ -36,6 +37,11 @@ SCENES = {
 _ENVS: dict = {}
 
 
+HELD_OUT_SEED_OFFSET = 10_000
+"""First seed of the held-out range: training-distribution scenes no expert rule was tuned on (the
+rules were tuned on seeds 0-199; collections use offsets 0-3,999)."""
+
+
 def _episode(task: str, seed: int) -> dict:
     from upp.sim.config import EnvConfig
     from upp.sim.env import PushEnv
@@ -56,8 +62,8 @@ def _episode(task: str, seed: int) -> dict:
     }
 
 
-def bench_experts(scenes: int, workers: int, fps: float = 10.0) -> dict:
-    jobs = [(task, seed) for task in SCENES for seed in range(scenes)]
+def bench_experts(scenes: int, workers: int, fps: float = 10.0, seed_offset: int = 0) -> dict:
+    jobs = [(task, seed) for task in SCENES for seed in range(seed_offset, seed_offset + scenes)]
     ctx = mp.get_context("spawn")
     t0 = time.perf_counter()
     with cf.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
@@ -137,6 +143,13 @@ def paper_estimate(experts: dict, collection: dict) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenes", type=int, default=200, help="seeded training scenes per skill")
+    ap.add_argument(
+        "--seed-offset",
+        type=int,
+        default=0,
+        help="first scene seed: 0 = the 200 scenes the experts were tuned on; "
+        f"{HELD_OUT_SEED_OFFSET} = held-out scenes of the same distribution no rule was tuned on",
+    )
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument(
         "--collect-episodes",
@@ -147,7 +160,10 @@ def main() -> None:
     ap.add_argument("--codec", default="libsvtav1", choices=["libsvtav1", "h264"])
     args = ap.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")
-    report = {"experts": bench_experts(args.scenes, args.workers)}
+    report = {
+        "seed_offset": args.seed_offset,
+        "experts": bench_experts(args.scenes, args.workers, seed_offset=args.seed_offset),
+    }
     if args.collect_episodes > 0:
         report["collection"] = bench_collection(args.collect_episodes, args.workers, args.codec)
         report["paper_dataset_estimate"] = paper_estimate(report["experts"], report["collection"])

@@ -92,5 +92,6 @@ def save_final_checkpoint(trainer: L.Trainer, dirpath: Path) -> str | None:
     if trainer.fast_dev_run or trainer.global_step == 0:
         return None
     path = dirpath / "last.ckpt"
-    trainer.save_checkpoint(path)  # atomic (AtomicCheckpointIO), rank 0 only
+    # A full checkpoint (optimizer, loops, RNG: exact resume); atomic (AtomicCheckpointIO), rank 0 only.
+    trainer.save_checkpoint(path, weights_only=False)
     return str(path)

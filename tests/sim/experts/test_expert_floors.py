@@ -1,5 +1,5 @@
 """Regression floors of the scripted experts, on the scenes their rules were tuned on and on scenes
-of the same distribution that no rule was tuned on (``slow``: about 10 min on 2 cores).
+of the same distribution that no rule was tuned on (``slow``: 3.5 min on one core).
 
 A rule that wins a training scene and loses held-out ones is overfitting; this test sees both.
 The floors sit below the measured rates (docs/results.md, Experts) by about the 40-scene sampling

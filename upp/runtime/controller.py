@@ -106,7 +106,9 @@ class RecedingHorizonController:
             return torch.randn((len(slots), *shape))  # one draw: the global stream, as predict_chunk
         return torch.stack(
             [
-                torch.randn(shape, generator=self._noise[s]) if self._noise[s] else torch.randn(shape)
+                torch.randn(shape, generator=self._noise[s])
+                if self._noise[s] is not None
+                else torch.randn(shape)
                 for s in slots
             ]
         )

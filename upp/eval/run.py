@@ -98,8 +98,12 @@ def rollout_suite(
         records = run_episodes(
             envs, controller, episodes, policy.goal_keys, progress, noise_seed=noise_seed, on_record=on_record
         )
-    finally:
-        envs.close()
+    except BaseException:
+        # Interrupted (Ctrl-C) or failed mid-step, the workers' replies are never read: a plain
+        # close would wait for them forever. Terminate them; finished episodes are already on disk.
+        envs.close(terminate=True)
+        raise
+    envs.close()
     return summarize(records, key="group"), records
 
 

@@ -5,9 +5,10 @@
 - ``codec``: libsvtav1 vs h264 on the same frames (encode and decode frames/s, PSNR, bytes/frame);
   h264 both at LeRobot's crf 30 and at crf 20, about AV1's quality at crf 30;
 - ``cache``: decoding the dataset once into the frame cache (frames/s per camera);
-- ``reader``: samples/s of the cached window reader at 240x320 (T_obs=2, T_pred=16, batch 32), in
-  the main process (0 workers) and for each count of ``--workers`` DataLoader workers (default 1;
-  target >= 2000 samples/s with one). The consumer reads one byte of every 4 kB page of each image
+- ``reader``: samples/s of the cached window reader at 240x320 (T_obs=2, T_pred=16, batch 32;
+  ``--reader-hw`` and ``--batch-size`` change them, e.g. ``--reader-hw 96 128 --batch-size 64`` for
+  the cpu preset), in the main process (0 workers) and for each count of ``--workers`` DataLoader
+  workers (default 1; target >= 2000 samples/s with one). The consumer reads one byte of every 4 kB page of each image
   (as a copy to the GPU or a model would), so the cost of mapping the pages counts. Each figure
   comes with the load average over its run, since other jobs share the CPUs.
 
@@ -153,7 +154,14 @@ def batches_forever(loader: torch.utils.data.DataLoader) -> Iterator[dict[str, t
         yield from loader
 
 
-def bench_reader(root: Path, cache_root: Path, workers: int, batches: int) -> dict:
+def bench_reader(
+    root: Path,
+    cache_root: Path,
+    workers: int,
+    batches: int,
+    hw: tuple[int, int] = (H, W),
+    batch_size: int = 32,
+) -> dict:
     """Samples/s through ``PushDataModule.train_dataloader`` (persistent workers, a new epoch every
     30 batches of the default dataset), and the CPU time per batch of the main process (all its
     threads) and of the workers together: on a loaded machine the wall-clock rate says what the
@@ -162,12 +170,12 @@ def bench_reader(root: Path, cache_root: Path, workers: int, batches: int) -> di
     dm = PushDataModule(
         root,
         val_fraction=0.0,
-        batch_size=32,
+        batch_size=batch_size,
         num_workers=workers,
         n_obs_steps=2,
         horizon=16,
-        image_height=H,
-        image_width=W,
+        image_height=hw[0],
+        image_width=hw[1],
         cache_root=cache_root,
     )
     dm.setup("fit")
@@ -187,7 +195,8 @@ def bench_reader(root: Path, cache_root: Path, workers: int, batches: int) -> di
     main_cpu, worker_cpu = time.process_time() - main_cpu0, sum(map(process_cpu_s, pids)) - worker_cpu0
     return {
         "workers": workers,
-        "batch_size": 32,
+        "image_hw": list(hw),
+        "batch_size": batch_size,
         "samples_per_s": round(n / dt, 1),
         "cpu_ms_per_batch": {
             "main": round(1e3 * main_cpu / batches, 2),
@@ -198,10 +207,16 @@ def bench_reader(root: Path, cache_root: Path, workers: int, batches: int) -> di
     }
 
 
-def bench_readers(root: Path, cache_root: Path, workers: list[int], batches: int, repeats: int) -> list:
+def bench_readers(
+    root: Path, cache_root: Path, workers: list[int], batches: int, repeats: int, **shape: object
+) -> list:
     """``bench_reader`` for 0 workers and each of ``workers``, interleaved ``repeats`` times (so that a
     burst of load from other jobs hits every setting alike)."""
-    return [bench_reader(root, cache_root, w, batches) for _ in range(repeats) for w in sorted({0, *workers})]
+    return [
+        bench_reader(root, cache_root, w, batches, **shape)
+        for _ in range(repeats)
+        for w in sorted({0, *workers})
+    ]
 
 
 def main() -> None:
@@ -215,17 +230,22 @@ def main() -> None:
     parser.add_argument("--keep", type=Path, default=None, help="write the dataset here and keep it")
     parser.add_argument("--only", choices=("all", "reader"), default="all")
     parser.add_argument("--dataset", type=Path, default=None, help="existing dataset for --only reader")
+    parser.add_argument("--reader-hw", type=int, nargs=2, default=[H, W], metavar=("H", "W"))
+    parser.add_argument("--batch-size", type=int, default=32, help="reader batch size")
     args = parser.parse_args()
     torch.set_num_threads(1)
     if (args.only == "reader") != (args.dataset is not None):
         parser.error("--only reader and --dataset PATH go together")
-    if min(args.workers) < 0 or args.batches < 1 or args.repeats < 1:
-        parser.error("--workers must be >= 0, --batches and --repeats >= 1")
+    if min(args.workers) < 0 or args.batches < 1 or args.repeats < 1 or args.batch_size < 1:
+        parser.error("--workers must be >= 0, --batches, --repeats and --batch-size >= 1")
+    shape = {"hw": tuple(args.reader_hw), "batch_size": args.batch_size}
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_data_"))
     try:
         if args.only == "reader":
-            readers = bench_readers(args.dataset, tmp / "cache", args.workers, args.batches, args.repeats)
+            readers = bench_readers(
+                args.dataset, tmp / "cache", args.workers, args.batches, args.repeats, **shape
+            )
             print(json.dumps({"reader": readers, "cpu_count": os.cpu_count()}, indent=2))
             return
         make = sim_episode if args.source == "sim" else synthetic_episode
@@ -258,7 +278,7 @@ def main() -> None:
             },
             "codec": bench_codecs(episodes[0].data[keys.IMAGE_TABLE], tmp),
             "cache": {"decode_frames_per_s_per_camera": round(frames / t_cache, 1)},
-            "reader": bench_readers(root, tmp / "cache", args.workers, args.batches, args.repeats),
+            "reader": bench_readers(root, tmp / "cache", args.workers, args.batches, args.repeats, **shape),
             "torch_threads": torch.get_num_threads(),
             "cpu_count": os.cpu_count(),
             "load_average_1min": round(os.getloadavg()[0], 2),

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import pickle
-from multiprocessing.reduction import ForkingPickler
 from pathlib import Path
 
 import numpy as np
@@ -13,11 +12,10 @@ import torch
 from tests.data.conftest import HW, LEROBOT_FIXTURE, make_episode, write_dataset
 from tests.hydra_utils import compose_config
 from upp import keys
-from upp.data import transport
 from upp.data.cache import FrameCache
 from upp.data.datamodule import PushDataModule
 from upp.data.reader import LeRobotReader
-from upp.data.windows import collate_batch, episode_table, split_episodes
+from upp.data.windows import collate_batch, episode_table, gather_frames, split_episodes
 from upp.data.writer import LeRobotWriter
 from upp.prompt import TASKS, Prompt
 from upp.train import train
@@ -249,20 +247,30 @@ def test_worker_batches_equal_in_process_batches(dataset, tmp_path):
             break
 
 
-def test_pooled_batch_buffers_are_never_overwritten_while_referenced(dataset, tmp_path):
+def test_batches_are_never_overwritten_while_referenced(dataset, tmp_path):
+    """Every batch is new memory: a held batch and a view into a dropped one keep their values
+    while more batches of the same shape are made."""
     ds = datamodule(dataset, tmp_path).train_set
     first = ds.__getitems__([0, 1, 2])
-    kept_view = first[keys.IMAGE_WRIST][1]  # a view keeps the buffer alive after the batch is gone
+    kept_view = first[keys.IMAGE_WRIST][1]  # a view outlives its batch
     snapshot = kept_view.clone()
     held = ds.__getitems__([3, 4, 5])
-    held_snapshot = held[keys.IMAGE_TABLE].clone()
+    held_snapshot = {k: v.clone() for k, v in held.items()}
     del first
-    for k in range(10):  # other batches of the same shape reuse only unreferenced buffers
+    for k in range(10):
         ds.__getitems__([10 + k, 20 + k, 30 + k])
     torch.testing.assert_close(kept_view, snapshot, rtol=0, atol=0)
-    torch.testing.assert_close(held[keys.IMAGE_TABLE], held_snapshot, rtol=0, atol=0)
-    pooled = ds._pool._buffers[(3, T_OBS, 3, *HW)]
-    assert 2 <= len(pooled) <= ds._pool.per_shape  # buffers were reused, not allocated per batch
+    assert_same_batch(held, held_snapshot)
+
+
+def test_frames_are_gathered_into_shared_memory_only_for_workers(dataset, tmp_path):
+    ds = datamodule(dataset, tmp_path).train_set
+    assert not ds.__getitems__([0, 1])[keys.IMAGE_TABLE].is_shared()  # the main process
+    assert not ds[0][keys.IMAGE_TABLE].is_shared()
+    cache, rows = ds.frames[keys.IMAGE_TABLE], np.array([3, 1, 2, 0])
+    frames = gather_frames(cache, rows, (2, 2), shared=True)  # what a worker's batch holds
+    assert frames.is_shared() and frames.shape == (2, 2, 3, *HW)
+    np.testing.assert_array_equal(frames.numpy().reshape(4, 3, *HW), cache[rows])
 
 
 def loader_batches(dm: PushDataModule, epochs: int):
@@ -279,31 +287,25 @@ def loader_batches(dm: PushDataModule, epochs: int):
 
 
 @pytest.mark.parametrize("num_workers", [1, 2])
-def test_datamodule_worker_batches_stay_exact_as_ring_slots_are_reused(dataset, tmp_path, num_workers):
-    """Persistent workers, three epochs: from the first few batches on, every image batch is
-    written into a shared-memory slot that a previous batch handed back."""
+def test_datamodule_worker_batches_stay_exact_over_epochs(dataset, tmp_path, num_workers):
+    """Persistent workers, three epochs: every batch holds the values of the same indices read in
+    the main process."""
     dm = datamodule(dataset, tmp_path, batch_size=5, num_workers=num_workers)
-    before = set(transport._MAPPED)
+    loader = dm.train_dataloader()
+    assert loader.persistent_workers
     n = 0
     for batch, expected in loader_batches(dm, epochs=3):
         assert_same_batch(batch, expected)
         n += 1
-    del batch, expected
     assert n == 30
-    rings = {t: slots for t, (_, slots) in transport._MAPPED.items() if t not in before}
-    assert len(rings) == num_workers  # one ring per worker, kept across epochs
-    # Batches in flight or held: at most prefetch (2) + 2 per worker, 3 images each; without
-    # reuse, 30 batches would have taken every slot (12 per shape, 2 shapes).
-    for slots in rings.values():
-        assert 3 <= len(slots) <= 12
 
 
-def test_worker_buffers_are_never_overwritten_while_referenced(dataset, tmp_path):
-    """A consumer that keeps a whole epoch of batches (more than the ring's slots: later ones
-    come in fresh shared memory) and a view into one batch, while the worker goes on."""
+def test_worker_batches_are_never_overwritten_while_referenced(dataset, tmp_path):
+    """A consumer that keeps a whole epoch of batches and a view into one batch, while the worker
+    goes on for two more epochs."""
     dm = datamodule(dataset, tmp_path, batch_size=5, num_workers=1)
     kept = list(loader_batches(dm, epochs=1))
-    view = kept[3][0][keys.IMAGE_TABLE][1]  # a view keeps its slot leased after the batch is gone
+    view = kept[3][0][keys.IMAGE_TABLE][1]  # a view outlives its batch
     view_expected = kept[3][1][keys.IMAGE_TABLE][1].clone()
     del kept[3]
     for batch, expected in loader_batches(dm, epochs=2):
@@ -313,51 +315,17 @@ def test_worker_buffers_are_never_overwritten_while_referenced(dataset, tmp_path
     torch.testing.assert_close(view, view_expected, rtol=0, atol=0)
 
 
-def test_ring_slot_is_leased_until_the_last_tensor_over_it_dies():
-    """The hand-back protocol in one process: pickled as the DataLoader does, a slot's first lease
-    carries its storage, later ones only name it; a full ring falls back to fresh memory."""
-    ring = transport.SharedBufferRing(per_shape=2)
-    buf, leased = ring.take((2, 3))
-    buf.copy_(torch.arange(6, dtype=torch.uint8).view(2, 3))
-    first = bytes(ForkingPickler.dumps(leased))
-    assert b"rebuild_storage" in first  # the storage (a file descriptor) comes with the first lease
-    out = pickle.loads(first)
-    assert isinstance(out, torch.Tensor) and out.tolist() == [[0, 1, 2], [3, 4, 5]]
-    row = out[1]
-    del out, leased
-    assert ring.flags[0] == 1  # a view is still alive
-    del row
-    assert ring.flags[0] == 0
-    buf, again = ring.take((2, 3))
-    assert again.slot == 0 and ring.flags[0] == 1  # reused
-    named_only = bytes(ForkingPickler.dumps(again))
-    assert b"rebuild_storage" not in named_only  # the slot is already mapped here
-    reused = pickle.loads(named_only)
-    assert reused.tolist() == [[0, 1, 2], [3, 4, 5]]  # the same memory
-    _, other = ring.take((2, 3))
-    fresh, fallback = ring.take((2, 3))  # both slots out: fresh shared memory, not leased
-    assert other.slot == 1 and fallback is fresh and fresh.is_shared()
-    del transport._MAPPED[ring.token]
-    with pytest.raises(RuntimeError, match="never received"):
-        pickle.loads(named_only)
-
-
-def test_main_process_unmaps_the_rings_of_exited_workers(dataset, tmp_path):
+def test_non_persistent_workers_give_exact_batches_every_epoch(dataset, tmp_path):
+    """A plain DataLoader over the dataset, a new worker every epoch."""
     ds = datamodule(dataset, tmp_path).train_set
     loader = torch.utils.data.DataLoader(ds, batch_size=5, num_workers=1, collate_fn=collate_batch)
-    new_rings = []
-    for _ in range(3):  # a new worker (and ring) every epoch
-        before = set(transport._MAPPED)
+    for _ in range(3):
         for k, batch in enumerate(loader):
             assert_same_batch(batch, ds.__getitems__(list(range(5 * k, 5 * k + 5))))
-        new_rings.append(set(transport._MAPPED) - before)
-    assert [len(r) for r in new_rings] == [1, 1, 1]
-    assert not (new_rings[0] | new_rings[1]) & set(transport._MAPPED)  # forgotten when the third came
 
 
 def test_lightning_trains_on_worker_batches(tmp_path):
-    """The training code needs no knowledge of the worker transport: a fit and a validation pass
-    with two persistent workers (train and val loaders each) see plain tensors."""
+    """A fit and a validation pass with two persistent workers (train and val loaders each)."""
     overrides = ["experiment=tiny", "trainer.enable_progress_bar=false", "debug=fdr", "data=lerobot"]
     overrides += [f"data.root={LEROBOT_FIXTURE}", f"data.cache_root={tmp_path / 'cache'}"]
     overrides += ["data.num_workers=2", "data.batch_size=4", "data.val_fraction=0.3"]

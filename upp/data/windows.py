@@ -11,13 +11,13 @@ A sample is a frame ``t`` of an episode of length ``L`` (every frame is a sample
   last table frame; ``TASK_INDEX`` indexes ``upp.prompt.TASKS``.
 
 Batches are gathered with one fancy-indexed read per key (:meth:`WindowDataset.__getitems__`), so a
-DataLoader should use :func:`collate_batch` as its ``collate_fn``. How the images of a batch are
-written once and travel without further copies is ``upp.data.transport``'s business.
+DataLoader should use :func:`collate_batch` as its ``collate_fn``. A batch is plain tensors in fresh
+memory (:func:`gather_frames`), owned by its caller; a plain ``DataLoader`` moves them from its
+workers.
 """
 
 from __future__ import annotations
 
-import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -28,15 +28,6 @@ from torch.utils.data import Dataset
 from upp import keys
 from upp.data.cache import FrameCache
 from upp.data.reader import DatasetError, LeRobotReader
-from upp.data.transport import (
-    FRESH_BUFFERS,
-    BufferPool,
-    ImageBuffers,
-    LeasedFrames,
-    SentByValue,
-    SharedBufferRing,
-    gather_frames,
-)
 from upp.normalize import relative_to_state, summary_stats
 from upp.prompt import TASKS, Prompt
 
@@ -197,34 +188,21 @@ class WindowDataset(Dataset):
         lengths = table.lengths[self.episodes]
         self._sample_episode = np.repeat(self.episodes, lengths)  # (M,)
         self._sample_t = np.concatenate([np.arange(n) for n in lengths])  # (M,)
-        self._pool = BufferPool()  # main process
-        self._ring: SharedBufferRing | None = None  # DataLoader worker, made in the worker
-
-    def __getstate__(self) -> dict:
-        return {**self.__dict__, "_pool": BufferPool(), "_ring": None}  # buffers stay with their process
 
     def __len__(self) -> int:
         return len(self._sample_t)
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
-        batch = self._batch([i], FRESH_BUFFERS)
-        return {k: v[0] for k, v in batch.items()}
+        # Not in shared memory: a DataLoader collates single samples into a new batch anyway.
+        return {k: v[0] for k, v in self._batch([i], shared=False).items()}
 
-    def __getitems__(self, indices: Sequence[int]) -> dict[str, torch.Tensor | LeasedFrames | SentByValue]:
-        """A whole batch at once (the DataLoader calls this with a batch's indices).
+    def __getitems__(self, indices: Sequence[int]) -> dict[str, torch.Tensor]:
+        """A whole batch at once (the DataLoader calls this with a batch's indices): new tensors,
+        the images gathered straight from the frame cache (:func:`gather_frames`), in shared
+        memory when called in a DataLoader worker."""
+        return self._batch(indices, shared=torch.utils.data.get_worker_info() is not None)
 
-        In the main process the images land in reused buffers (:class:`BufferPool`); in a
-        DataLoader worker they land in the worker's :class:`SharedBufferRing` and are returned as
-        :class:`LeasedFrames` and the small tensors as :class:`SentByValue`: both reach the main
-        process as plain tensors."""
-        if torch.utils.data.get_worker_info() is None:
-            return self._batch(indices, self._pool)
-        if self._ring is None or self._ring.pid != os.getpid():  # a forked worker makes its own
-            self._ring = SharedBufferRing()
-        batch = self._batch(indices, self._ring)
-        return {k: SentByValue(v) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
-
-    def _batch(self, indices: Sequence[int], buffers: ImageBuffers) -> dict:
+    def _batch(self, indices: Sequence[int], shared: bool) -> dict[str, torch.Tensor]:
         idx = np.asarray(indices, dtype=np.int64)
         if idx.size and (idx.min() < -len(self) or idx.max() >= len(self)):
             raise IndexError(f"sample index out of range [0, {len(self)}): {idx.tolist()[:8]}")
@@ -238,11 +216,11 @@ class WindowDataset(Dataset):
         act_rows = start[:, None] + np.minimum(act_t, length[:, None] - 1)
         last_rows = start + length - 1  # (B,) the goal image
         b, t_obs = len(idx), self.n_obs_steps
-        out: dict = {}
+        out: dict[str, torch.Tensor] = {}
         for cam in keys.CAMERAS:  # (B, T_obs, 3, H, W)
-            out[cam] = gather_frames(self.frames[cam], np.ravel(obs_rows), (b, t_obs), buffers)
+            out[cam] = gather_frames(self.frames[cam], np.ravel(obs_rows), (b, t_obs), shared)
         table = self.frames[keys.IMAGE_TABLE]
-        out[keys.GOAL_IMAGE] = gather_frames(table, last_rows, (b,), buffers)  # (B, 3, H, W)
+        out[keys.GOAL_IMAGE] = gather_frames(table, last_rows, (b,), shared)  # (B, 3, H, W)
         out[keys.STATE] = torch.from_numpy(self.arrays[keys.STATE][obs_rows])  # (B, T_obs, 7)
         out[keys.ENV_STATE] = torch.from_numpy(self.arrays[keys.ENV_STATE][obs_rows])  # (B, T_obs, E)
         out[keys.GOAL] = torch.from_numpy(self.table.goals[ep])  # (B, 8)
@@ -252,9 +230,28 @@ class WindowDataset(Dataset):
         return out
 
 
+def gather_frames(
+    cache: FrameCache, rows: np.ndarray, lead: tuple[int, ...], shared: bool = False
+) -> torch.Tensor:
+    """``cache[rows]`` (uint8) shaped ``(*lead, 3, H, W)`` in a new tensor, written by one
+    ``np.take``: the only copy of the frames. ``mode="clip"`` because numpy buffers the output of a
+    ``take`` with ``mode="raise"`` (a second copy, double the time); ``rows`` are in range.
+
+    ``shared``: the tensor is made in shared memory, as ``default_collate`` makes a DataLoader
+    worker's batches: the DataLoader would otherwise copy it there to send it (worker CPU per
+    240x320 batch of 32: 44-49 ms against 50-56, ``scripts/bench_data.py``, 2 loaded cores)."""
+    shape = (*lead, *cache.shape[1:])
+    if shared:
+        storage = torch.UntypedStorage._new_shared(int(np.prod(shape)))
+        out = torch.empty(0, dtype=torch.uint8).set_(storage).view(shape)
+    else:
+        out = torch.empty(shape, dtype=torch.uint8)
+    np.take(cache.array, rows, axis=0, out=out.numpy().reshape(len(rows), *cache.shape[1:]), mode="clip")
+    return out
+
+
 def collate_batch(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """``collate_fn`` for :class:`WindowDataset`: its ``__getitems__`` already returns a batch (in
-    a worker, one that turns into tensors on its way to the main process)."""
+    """``collate_fn`` for :class:`WindowDataset`: its ``__getitems__`` already returns a batch."""
     if isinstance(batch, list):  # a sampler that yields single indices to a plain Dataset
         return torch.utils.data.default_collate(batch)
     return batch

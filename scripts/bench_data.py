@@ -190,7 +190,7 @@ def bench_reader(
     for _ in range(batches):
         batch = next(stream)
         n += consume(batch)
-        del batch  # hand the buffers back before the next batch, as a training step does
+        del batch  # free it before the next batch, as a training step does
     dt = time.perf_counter() - t0
     main_cpu, worker_cpu = time.process_time() - main_cpu0, sum(map(process_cpu_s, pids)) - worker_cpu0
     return {

@@ -9,9 +9,11 @@ extra_roots: []
 tasks: all
 val_fraction: 0.1
 batch_size: 32
-# Batches are memory copies from the frame cache (no decoding), written once into reused buffers
-# (upp.data.transport): ~5,000 samples/s at 240x320 through one DataLoader worker here, so one
-# worker keeps the training process free of the copies (scripts/bench_data.py).
+# Batches are memory copies from the frame cache (no decoding) into new tensors, moved by a plain
+# DataLoader (pinned memory with CUDA, persistent workers). At 240x320, batch 32, on 2 loaded cores:
+# ~3,300-4,300 samples/s in the training process, ~500-600 through one worker (45 ms of worker CPU
+# and 15-19 ms of the training process's per batch: fresh shared memory is paid in page faults on
+# both sides); docs/results.md, scripts/bench_data.py.
 num_workers: 1
 n_obs_steps: ${shape.n_obs_steps}
 horizon: ${shape.horizon}

@@ -62,8 +62,10 @@ def _episode(task: str, seed: int) -> dict:
     }
 
 
-def bench_experts(scenes: int, workers: int, fps: float = 10.0, seed_offset: int = 0) -> dict:
-    jobs = [(task, seed) for task in SCENES for seed in range(seed_offset, seed_offset + scenes)]
+def bench_experts(
+    scenes: int, workers: int, fps: float = 10.0, seed_offset: int = 0, tasks: tuple[str, ...] = tuple(SCENES)
+) -> dict:
+    jobs = [(task, seed) for task in tasks for seed in range(seed_offset, seed_offset + scenes)]
     ctx = mp.get_context("spawn")
     t0 = time.perf_counter()
     with cf.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
@@ -71,7 +73,7 @@ def bench_experts(scenes: int, workers: int, fps: float = 10.0, seed_offset: int
         results = list(tqdm(episodes, total=len(jobs), desc="expert episodes", unit="ep", file=sys.stderr))
     wall = time.perf_counter() - t0
     out: dict = {}
-    for task in SCENES:
+    for task in tasks:
         rs = [r for (t, _), r in zip(jobs, results, strict=True) if t == task]
         ok = [r for r in rs if r["success"]]
         k, n = len(ok), len(rs)
@@ -89,6 +91,7 @@ def bench_experts(scenes: int, workers: int, fps: float = 10.0, seed_offset: int
             "max_ee_speed_m_s": max((r["max_speed_m_s"] for r in rs), default=float("nan")),
             "mean_replans": mean([r["replans"] for r in ok]),
             "failed_seeds": [r["seed"] for r in rs if not r["success"]],
+            "failures": {r["seed"]: r["failure"] for r in rs if not r["success"]},
         }
     out["wall_time_s"] = wall
     return out
@@ -151,6 +154,7 @@ def main() -> None:
         f"{HELD_OUT_SEED_OFFSET} = held-out scenes of the same distribution no rule was tuned on",
     )
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--tasks", nargs="+", default=list(SCENES), choices=list(SCENES), help="skills to run")
     ap.add_argument(
         "--collect-episodes",
         type=int,
@@ -162,9 +166,11 @@ def main() -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     report = {
         "seed_offset": args.seed_offset,
-        "experts": bench_experts(args.scenes, args.workers, seed_offset=args.seed_offset),
+        "experts": bench_experts(
+            args.scenes, args.workers, seed_offset=args.seed_offset, tasks=tuple(args.tasks)
+        ),
     }
-    if args.collect_episodes > 0:
+    if args.collect_episodes > 0 and set(args.tasks) == set(SCENES):
         report["collection"] = bench_collection(args.collect_episodes, args.workers, args.codec)
         report["paper_dataset_estimate"] = paper_estimate(report["experts"], report["collection"])
     print(json.dumps(report, indent=2))

@@ -8,6 +8,11 @@ writing) on a small run, and the disk size and time of the paper-size dataset ex
     python scripts/bench_experts.py                      # 200 scenes per skill, 2 workers
     python scripts/bench_experts.py --scenes 20 --collect-episodes 3
     python scripts/bench_experts.py --scenes 100 --seed-offset 10000 --collect-episodes 0   # held out
+    python scripts/bench_experts.py --collect-episodes 0 --per-seed before.jsonl   # per-episode record
+
+``--per-seed FILE`` writes one JSON line per episode (task, seed, success, failure, length,
+path_length_m, others_moved_m, replans; floats exact), so two runs can be compared episode by episode
+(a behaviour-preserving refactor of the experts must leave every line unchanged).
 """
 
 from __future__ import annotations
@@ -62,8 +67,23 @@ def _episode(task: str, seed: int) -> dict:
     }
 
 
+PER_SEED_KEYS = ("success", "failure", "length", "path_length_m", "others_moved_m", "replans")
+
+
+def write_per_seed(path: Path, jobs: list[tuple[str, int]], results: list[dict]) -> None:
+    """One JSON line per episode; ``json`` writes floats by ``repr``, so they round-trip exactly."""
+    with open(path, "w") as f:
+        for (task, seed), r in zip(jobs, results, strict=True):
+            f.write(json.dumps({"task": task, "seed": seed, **{k: r[k] for k in PER_SEED_KEYS}}) + "\n")
+
+
 def bench_experts(
-    scenes: int, workers: int, fps: float = 10.0, seed_offset: int = 0, tasks: tuple[str, ...] = tuple(SCENES)
+    scenes: int,
+    workers: int,
+    fps: float = 10.0,
+    seed_offset: int = 0,
+    tasks: tuple[str, ...] = tuple(SCENES),
+    per_seed: Path | None = None,
 ) -> dict:
     jobs = [(task, seed) for task in tasks for seed in range(seed_offset, seed_offset + scenes)]
     ctx = mp.get_context("spawn")
@@ -72,6 +92,8 @@ def bench_experts(
         episodes = pool.map(_episode, *zip(*jobs, strict=True), chunksize=4)
         results = list(tqdm(episodes, total=len(jobs), desc="expert episodes", unit="ep", file=sys.stderr))
     wall = time.perf_counter() - t0
+    if per_seed is not None:
+        write_per_seed(per_seed, jobs, results)
     out: dict = {}
     for task in tasks:
         rs = [r for (t, _), r in zip(jobs, results, strict=True) if t == task]
@@ -162,12 +184,23 @@ def main() -> None:
         help="episodes per skill for the collection timing (0: skip)",
     )
     ap.add_argument("--codec", default="libsvtav1", choices=["libsvtav1", "h264"])
+    ap.add_argument(
+        "--per-seed",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="write one JSON line per episode (task, seed, success, failure, length, path_length_m, ...)",
+    )
     args = ap.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")
     report = {
         "seed_offset": args.seed_offset,
         "experts": bench_experts(
-            args.scenes, args.workers, seed_offset=args.seed_offset, tasks=tuple(args.tasks)
+            args.scenes,
+            args.workers,
+            seed_offset=args.seed_offset,
+            tasks=tuple(args.tasks),
+            per_seed=args.per_seed,
         ),
     }
     if args.collect_episodes > 0 and set(args.tasks) == set(SCENES):

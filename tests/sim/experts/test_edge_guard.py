@@ -10,7 +10,8 @@ import pytest
 
 from upp.sim.config import EnvConfig
 from upp.sim.experts import make_expert
-from upp.sim.experts.approach import EDGE_MARGIN_M, Approach
+from upp.sim.experts.approach import Approach
+from upp.sim.experts.config import ApproachConfig
 from upp.sim.experts.state import PlanarState
 from upp.sim.spec import TaskSpec
 
@@ -105,7 +106,7 @@ def test_grouping_end_approach_is_crowded_where_the_ee_cannot_stand_behind_the_b
     state = _grouping_state([[0.30, 0.0, 0.0], [0.30, -0.15, 0.0]])
     expert = make_expert("grouping", CFG, rng=np.random.default_rng(0))
     expert.reset(state, TaskSpec("grouping", 1, target_index=0))
-    inner = expert.workspace.shrunk(EDGE_MARGIN_M)
+    inner = expert.workspace.shrunk(ApproachConfig().edge_margin_m)
     for end in (1.0, -1.0):
         approach = Approach(1.0, end)
         assert inner.contains(expert.ways.staging(state, approach))

@@ -13,32 +13,20 @@ import numpy as np
 import pytest
 
 from tests.sim.experts.grouping_scenes import HALF, grouping_expert
-from upp.sim.experts.approach import (
-    GAP_M,
-    LANE_MARGIN_M,
-    LINE_ALONG_M,
-    LINE_FUNNEL,
-    STAGING_M,
-    Approach,
-)
-from upp.sim.experts.config import GroupingMode
-from upp.sim.experts.grouping import (
-    END_CLEAR_M,
-    END_SHIFT_MAX_M,
-    FUNNEL_KEEP_M,
-    FUNNEL_KEEP_TICKS,
-    LOOKAHEAD_M,
-    PRESS_OUT_M,
-)
+from upp.sim.experts.approach import Approach
+from upp.sim.experts.config import GroupingConfig, GroupingMode
 from upp.sim.experts.state import PlanarState
 
-SLOT_Y_M = 2 * HALF[1] + GAP_M  # the +y slot's centre beside a target at y = 0 along x
+G = GroupingConfig()  # the defaults the experts run with
+A = G.approach
+
+SLOT_Y_M = 2 * HALF[1] + A.gap_m  # the +y slot's centre beside a target at y = 0 along x
 
 
 def test_an_approach_refused_at_its_staging_point_is_given_up():
     # The block stands at the +y side's staging point; a third block beyond its +x end pokes a
     # corner into the strip the block would sweep on its way into the slot.
-    staging_y = SLOT_Y_M + STAGING_M
+    staging_y = SLOT_Y_M + A.staging_m
     poses = [[0.30, 0.0, 0.0], [0.30, staging_y, 0.0], [0.42, 0.07, 0.0]]
     for seed in range(3):
         expert, state = grouping_expert(poses, seed)
@@ -54,7 +42,7 @@ def test_a_block_already_on_another_way_in_takes_that_approach():
     # Aligned with the target, 4 cm out from its -y slot: chosen to come in from +y, the expert
     # would carry the block round the target; it takes the -y way in and presses it in.
     out_m = 0.04
-    assert out_m < PRESS_OUT_M
+    assert out_m < G.press_out_m
     for seed in range(3):
         expert, state = grouping_expert([[0.30, 0.0, 0.0], [0.30, -(SLOT_Y_M + out_m), 0.0]], seed)
         expert.approach, expert.mode = Approach(1.0), GroupingMode.TRANSPORT
@@ -77,7 +65,7 @@ def test_a_turned_block_on_an_end_approach_is_pursued_clear_of_the_target_end():
     # The block comes end-on from beyond the target's +x end, on the line beside its +y side
     # (12 cm out from the slot). Turned by 7 degrees its leading corner would reach past the
     # 4 mm gap and catch the target's end: the pursued line moves out (+y) by that reach beyond
-    # the gap plus END_CLEAR_M (at most END_SHIFT_MAX_M, as for a block turned by 20 degrees); an
+    # the gap plus G.end_clear_m (at most G.end_shift_max_m, as for a block turned by 20 degrees); an
     # aligned block pursues the line itself. (The target towards x_min: the block's trailing
     # +x end, which pushes it in, must be within the EE's reach; 16 cm out, its leading end is
     # still 4 cm from the target's: no side-step yet.)
@@ -90,12 +78,12 @@ def test_a_turned_block_on_an_end_approach_is_pursued_clear_of_the_target_end():
         intent = expert.intent(state)
         assert expert.mode == GroupingMode.PURSUE
         reach_m = HALF[0] * abs(math.sin(yaw)) - HALF[1] * (1.0 - math.cos(yaw))
-        shift_m = float(np.clip(reach_m - GAP_M + END_CLEAR_M, 0.0, END_SHIFT_MAX_M))
+        shift_m = float(np.clip(reach_m - A.gap_m + G.end_clear_m, 0.0, G.end_shift_max_m))
         out_now = float((state.box(1).center - goal) @ way_out)
-        expected = np.array([-(out_now - max(out_now - LOOKAHEAD_M, 0.5 * PRESS_OUT_M)), shift_m])
+        expected = np.array([-(out_now - max(out_now - G.lookahead_m, 0.5 * G.press_out_m)), shift_m])
         assert np.allclose(intent.direction, expected / np.linalg.norm(expected), atol=1e-9)
         assert (shift_m > 0.005) == (yaw_deg != 0.0)
-        assert (shift_m == END_SHIFT_MAX_M) == (yaw_deg == 20.0)
+        assert (shift_m == G.end_shift_max_m) == (yaw_deg == 20.0)
 
 
 @pytest.mark.parametrize("hidden_by", ["edge", "neighbour"])
@@ -123,18 +111,18 @@ def test_an_end_approach_whose_trailing_end_is_out_of_reach_is_not_pursued(hidde
 def test_a_pursued_block_just_outside_the_funnel_is_kept_on_its_way_in_for_a_while():
     # 10 cm out from the +y slot, 1 cm (give or take the slot's random shift) beyond the funnel.
     out_m = 0.10
-    lateral_m = LINE_ALONG_M + LINE_FUNNEL * out_m + 0.5 * FUNNEL_KEEP_M
+    lateral_m = A.line_along_m + A.line_funnel * out_m + 0.5 * G.funnel_keep_m
     for seed in range(3):
         expert, state = grouping_expert([[0.30, 0.0, 0.0], [0.30 - lateral_m, SLOT_Y_M + out_m, 0.0]], seed)
         src = state.box(1)
         expert.approach = Approach(1.0)
         assert not expert.ways.ready(state, src, Approach(1.0))[0]
-        assert expert.ways.ready(state, src, Approach(1.0), FUNNEL_KEEP_M)[0]
+        assert expert.ways.ready(state, src, Approach(1.0), G.funnel_keep_m)[0]
         expert.mode = GroupingMode.TRANSPORT  # (a block not yet pursued is not let in)
         assert not expert._on_way_in(state, src)[0]
         expert.mode = GroupingMode.PURSUE
-        kept = [expert._on_way_in(state, src)[0] for _ in range(FUNNEL_KEEP_TICKS + 5)]
-        assert kept == [True] * FUNNEL_KEEP_TICKS + [False] * 5
+        kept = [expert._on_way_in(state, src)[0] for _ in range(G.funnel_keep_ticks + 5)]
+        assert kept == [True] * G.funnel_keep_ticks + [False] * 5
         with pytest.raises(ValueError, match="slack_m"):
             expert.ways.ready(state, src, Approach(1.0), -0.01)
 
@@ -182,5 +170,5 @@ def test_a_pursued_block_keeps_its_lane_within_the_margin():
     state = PlanarState(poses, np.tile(HALF, (3, 1)), state.ee_xy_m, state.ee_yaw_rad)
     src = state.box(1)
     assert not expert.ways.ready(state, src, Approach(1.0))[0]
-    assert expert.ways.ready(state, src, Approach(1.0), LANE_MARGIN_M)[0]
+    assert expert.ways.ready(state, src, Approach(1.0), A.lane_margin_m)[0]
     assert not expert.ways.crowded(state, Approach(1.0))  # (the strip itself is clear)

@@ -11,9 +11,8 @@ import numpy as np
 import pytest
 
 from tests.sim.experts.grouping_scenes import HALF, grouping_expert
-from upp.sim.experts.approach import EDGE_MARGIN_M
+from upp.sim.experts.config import GroupingConfig, RepositionConfig
 from upp.sim.experts.contact import face_normal
-from upp.sim.experts.grouping import TURN_EDGE_LOOK_M
 from upp.sim.experts.planner import Workspace
 from upp.sim.experts.reposition import axis_directions, detour_yaw, plan_reposition, pushing_face
 from upp.sim.geometry import Box
@@ -45,16 +44,17 @@ def test_a_push_frees_the_unreachable_face_at_the_edge():
     away = 2  # -x of the block: down-left, away from x_max; pushed on its +x end (at the edge)
     assert float(axis_directions(src)[away][0]) < 0
     assert not reachable(src, pushing_face(away))
-    push = plan_reposition(src, away, reachable, lambda b: True, axis_directions(src)[away])
+    cfg = RepositionConfig()
+    push = plan_reposition(src, away, reachable, lambda b: True, axis_directions(src)[away], cfg)
     assert push is not None
     assert push.axis != away and push.freed_axis == away
     assert float(push.direction[0]) < 0  # away from the edge
     after = src.center + push.direction * push.distance_m
     assert reachable(src.moved(after[0], after[1], src.theta), pushing_face(away))
     # nothing to stand on: no push
-    assert plan_reposition(src, away, reachable, lambda b: False, push.direction) is None
+    assert plan_reposition(src, away, reachable, lambda b: False, push.direction, cfg) is None
     with pytest.raises(ValueError, match="unit"):
-        plan_reposition(src, away, reachable, lambda b: True, np.zeros(2))
+        plan_reposition(src, away, reachable, lambda b: True, np.zeros(2), cfg)
 
 
 def test_transport_starts_a_repositioning_push_when_its_face_is_out_of_reach():
@@ -70,7 +70,8 @@ def test_transport_starts_a_repositioning_push_when_its_face_is_out_of_reach():
 def test_a_turn_sliding_into_the_edge_is_taken_from_the_other_side():
     # The block lies near x_min (0.15 m), 38 degrees off the target's yaw; turned from the side
     # that slides it towards -x, it would leave the EE no face to bring it back.
-    x_m = 0.15 + EDGE_MARGIN_M + 0.5 * TURN_EDGE_LOOK_M
+    g = GroupingConfig()
+    x_m = 0.15 + g.approach.edge_margin_m + 0.5 * g.turn_edge_look_m
     expert, state = grouping_expert([[0.32, 0.0, math.pi / 2], [x_m, 0.0, 0.9]])
     src = state.box(1)
     expert.mode = "turn"

@@ -9,13 +9,13 @@ import numpy as np
 
 from tests.sim.experts.grouping_scenes import CFG, HALF, grouping_expert
 from upp.sim.experts import make_expert
-from upp.sim.experts.config import Phase, PushIntent
+from upp.sim.experts.config import EdgeGuardConfig, Phase, PushIntent
 from upp.sim.experts.contact import Contact
 from upp.sim.experts.contact_planning import ContactPlan
-from upp.sim.experts.guards import SHOVE_EDGE_M, SHOVE_M
 from upp.sim.experts.state import PlanarState
 
 X_MAX = CFG.workspace_x_m[1]
+SHOVE_M, SHOVE_EDGE_M = EdgeGuardConfig().shove_m, EdgeGuardConfig().shove_edge_m
 
 
 def _moved(state: PlanarState, index: int, xy: tuple[float, float]) -> PlanarState:

@@ -5,18 +5,9 @@ but sensible contacts and approach sides (seeded), no needless contact with othe
 re-planning when the block slips or turns. See ``base`` for the shared push machine and
 ``displacement`` / ``grouping`` / ``singulation`` for what each skill asks of it.
 
-Public API::
-
-    make_expert(task, env_config, config=ExpertConfig(), rng=None) -> PushingExpert
-    expert.reset(state: PlanarState, task: TaskSpec)      # the task resolved from the prompt
-    expert.act(state: PlanarState) -> (7,) [x, y, z, qw, qx, qy, qz]   # once per 10 Hz tick
-    expert.stats                                          # re-plans by reason (diagnostics)
-
-    upp.sim.experts.rollout:
-    run_expert_episode(env, seed, *, scene=None, config=None, record=True) -> ExpertEpisode
-        observation before each action, as LeRobot records; frames keyed by upp.keys
-    planar_state(env, ee_pose (7,), object_poses (N, 3)) -> PlanarState
-    expert_rng(scene_seed, task) -> np.random.Generator  # the expert's own seeded stream
+:func:`make_expert` builds a skill's expert; ``reset`` it on an episode's state and task, then
+``act`` once per 10 Hz tick. Its tuned numbers are :class:`ExpertConfig` (Hydra group ``expert``);
+``upp.sim.experts.rollout`` runs whole episodes.
 """
 
 from __future__ import annotations
@@ -26,7 +17,18 @@ import numpy as np
 from upp.prompt import TASKS
 from upp.sim.config import EnvConfig
 from upp.sim.experts.base import PushingExpert
-from upp.sim.experts.config import ExpertConfig, PushIntent
+from upp.sim.experts.config import (
+    ApproachConfig,
+    ContactConfig,
+    DisplacementConfig,
+    EdgeGuardConfig,
+    ExpertConfig,
+    GroupingConfig,
+    PushIntent,
+    RepositionConfig,
+    RouteConfig,
+    SingulationConfig,
+)
 from upp.sim.experts.displacement import DisplacementExpert
 from upp.sim.experts.grouping import GroupingExpert
 from upp.sim.experts.planner import Workspace
@@ -66,9 +68,17 @@ def make_expert(
 
 __all__ = [
     "EXPERTS",
+    "ApproachConfig",
+    "ContactConfig",
+    "DisplacementConfig",
+    "EdgeGuardConfig",
     "ExpertConfig",
+    "GroupingConfig",
     "PlanarState",
     "PushIntent",
     "PushingExpert",
+    "RepositionConfig",
+    "RouteConfig",
+    "SingulationConfig",
     "make_expert",
 ]

@@ -17,56 +17,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from upp.sim.experts.config import ApproachConfig, RouteConfig
 from upp.sim.experts.displacement import find_block_route
 from upp.sim.experts.planner import Workspace, path_length
 from upp.sim.experts.pusher import PusherFootprint
 from upp.sim.experts.state import PlanarState
 from upp.sim.geometry import Box, perp
 
-GAP_M = 0.004
-"""Aimed gap between the two blocks' long sides."""
-STAGING_M = 0.07
-"""Distance of the staging point out from the goal along the side's normal."""
-STAGING_END_M = 0.10
-"""Distance of the staging point of an end approach from the goal along the target's long axis
-(the block beside the target, clear beyond its end)."""
-END_COST_M = 0.15
-"""Extra cost of an end approach (an end-on push steers the block poorly): taken when the sides'
-ways in are crowded or off the workspace."""
-EDGE_MARGIN_M = 0.04
-"""The staging point keeps this far inside the EE workspace (room for the pusher behind it)."""
-EE_ROOM_M = 0.01
-"""Slack beyond the pusher's radius behind the block at the staging point, inside the workspace."""
-CROWDED_COST_M = 0.3
-"""Extra cost of an approach whose way in holds another block."""
-OFF_REACH_COST_M = 1.0
-"""Extra cost of an approach whose staging point is off the reachable workspace (the EE cannot get
-behind the block there): a block brought onto its way in stayed there, no face to push it in. More
-than a crowded or fenced-off one costs, and than most routes' length: at half this, one beat a
-clear way in whose route ran round the target."""
-ROUTE_INSET_M = 0.03
-"""The block's route keeps this much further inside the workspace than displacement's."""
-NO_ROUTE_COST_M = 0.5
-"""Extra cost of an approach whose staging point no clear route reaches (the target and its
-neighbours fence it off): the straight line there shoves them along."""
-LINE_OUT_M = (0.01, 0.30)
-LINE_ALONG_M = 0.03
-LINE_FUNNEL = 0.8
-"""The block is on the approach line when it is out from the slot (beyond ``LINE_OUT_M[0]``) and
-within ``LINE_ALONG_M + LINE_FUNNEL * out`` of the line, along the target."""
-LANE_MARGIN_M = 0.005
-"""The block's lane to its slot must be clear of other blocks by this much (less by the slack
-that keeps a block being pursued on its way in, see :meth:`WayIns.ready`)."""
-LINE_ALONG_END_M = 0.01
-LINE_FUNNEL_END = 0.3
-"""The narrower funnel of an end approach (its line runs 2 cm beside the target's side)."""
 
-
-def slot_pose(target: Box, source: Box, side: float, shift_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Goal centre (2,) for the source and the outward unit normal (2,) of the target side it joins."""
+def slot_pose(
+    target: Box, source: Box, side: float, shift_m: float, gap_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Goal centre (2,) for the source, ``gap_m`` beside the target's ``side``, and the outward unit
+    normal (2,) of the target side it joins."""
     long_axis, short_axis = target.axes
     normal = side * short_axis
-    goal = target.center + long_axis * shift_m + normal * (target.half_width_m + source.half_width_m + GAP_M)
+    goal = target.center + long_axis * shift_m + normal * (target.half_width_m + source.half_width_m + gap_m)
     return goal, normal
 
 
@@ -84,10 +50,6 @@ class Approach:
         """Unit vector (2,) from the slot out along the way in."""
         return self.end * target.axes[0] if self.end else self.side * target.axes[1]
 
-    @property
-    def staging_m(self) -> float:
-        return STAGING_END_M if self.end else STAGING_M
-
     def half_extent_along(self, source: Box) -> float:
         """Half the block's extent (m) along its way in, once aligned with the target."""
         return source.half_length_m if self.end else source.half_width_m
@@ -104,7 +66,8 @@ APPROACHES = tuple(Approach(side, end) for side in (1.0, -1.0) for end in (0.0, 
 class WayIns:
     """One episode's ways in of block ``source`` to its slot beside block ``target`` (the slot
     shifted ``shift_m`` along the target): their slots, staging points, routes and costs in the
-    current state. ``rng`` (the expert's) seeds the route search, so that demonstrations vary."""
+    current state. ``rng`` (the expert's) seeds the route search, so that demonstrations vary;
+    ``cfg`` holds the ways' tuned numbers, ``route`` those of the block's routes."""
 
     def __init__(
         self,
@@ -114,6 +77,8 @@ class WayIns:
         target: int,
         shift_m: float,
         rng: np.random.Generator,
+        cfg: ApproachConfig,
+        route: RouteConfig,
     ) -> None:
         if source == target:
             raise ValueError(f"source and target must be different blocks, got {source} for both")
@@ -121,24 +86,29 @@ class WayIns:
         self.source, self.target = source, target
         self.shift_m = float(shift_m)
         self.rng = rng
+        self.cfg, self.route_cfg = cfg, route
+
+    def staging_m(self, approach: Approach) -> float:
+        """Distance (m) of the staging point of ``approach`` out from its slot along its way in."""
+        return self.cfg.staging_end_m if approach.end else self.cfg.staging_m
 
     def slot(self, state: PlanarState, approach: Approach) -> tuple[np.ndarray, np.ndarray]:
         """The goal centre (2,) and the unit direction (2,) of the way in of ``approach``."""
         tgt, src = state.box(self.target), state.box(self.source)
-        goal, _ = slot_pose(tgt, src, approach.side, self.shift_m)
+        goal, _ = slot_pose(tgt, src, approach.side, self.shift_m, self.cfg.gap_m)
         return goal, approach.direction(tgt)
 
     def staging(self, state: PlanarState, approach: Approach) -> np.ndarray:
         """The staging point (2,) of ``approach``: out from its slot along its way in."""
         goal, out = self.slot(state, approach)
-        return goal + out * approach.staging_m
+        return goal + out * self.staging_m(approach)
 
     def route(self, state: PlanarState, staging: np.ndarray) -> list[np.ndarray] | None:
         """A clear route of the block's centre (around the other blocks and the target) to
         ``staging``, well inside the workspace (room to push from behind); None when there is none."""
         obstacles = [i for i in range(state.n_objects) if i != self.source]
-        region = self.workspace.shrunk(ROUTE_INSET_M)
-        return find_block_route(state, self.source, staging, region, self.rng, obstacles)
+        region = self.workspace.shrunk(self.cfg.route_inset_m)
+        return find_block_route(state, self.source, staging, region, self.rng, self.route_cfg, obstacles)
 
     def cost(self, state: PlanarState, approach: Approach) -> float:
         """Route length (m) of the block to the staging point of ``approach``; ones without a clear
@@ -149,15 +119,15 @@ class WayIns:
         length = (
             path_length(start, np.array(route))
             if route
-            else NO_ROUTE_COST_M + path_length(start, staging[None])
+            else self.cfg.no_route_cost_m + path_length(start, staging[None])
         )
         if self.off_reach(state, approach):
-            return length + OFF_REACH_COST_M
-        return length + (CROWDED_COST_M if self.lane_occupied(state, approach) else 0.0)
+            return length + self.cfg.off_reach_cost_m
+        return length + (self.cfg.crowded_cost_m if self.lane_occupied(state, approach) else 0.0)
 
     def rank(self, state: PlanarState, approach: Approach) -> float:
-        """The :meth:`cost` by which ways in are chosen: an end approach's ``END_COST_M`` more."""
-        return self.cost(state, approach) + (END_COST_M if approach.end else 0.0)
+        """The :meth:`cost` by which ways in are chosen: an end approach's ``end_cost_m`` more."""
+        return self.cost(state, approach) + (self.cfg.end_cost_m if approach.end else 0.0)
 
     def crowded(self, state: PlanarState, approach: Approach) -> bool:
         """Whether the block's way in of ``approach`` (from its staging point into the slot) holds
@@ -169,20 +139,23 @@ class WayIns:
         could not get behind the block there to push it in."""
         src = state.box(self.source)
         goal, out = self.slot(state, approach)
-        staging = goal + out * approach.staging_m
+        staging = goal + out * self.staging_m(approach)
         # (an end approach's block reaches much further out than a broadside one's)
-        behind = staging + out * (approach.half_extent_along(src) + self.footprint.radius_m + EE_ROOM_M)
-        inside = self.workspace.shrunk(EDGE_MARGIN_M).contains(staging)
+        behind = staging + out * (
+            approach.half_extent_along(src) + self.footprint.radius_m + self.cfg.ee_room_m
+        )
+        inside = self.workspace.shrunk(self.cfg.edge_margin_m).contains(staging)
         return not (inside and self.workspace.contains(behind))
 
     def lane_occupied(self, state: PlanarState, approach: Approach) -> bool:
         """Whether another block lies in the way in of ``approach`` (its staging point to its slot)."""
         src = state.box(self.source)
         goal, out = self.slot(state, approach)
+        staging_m = self.staging_m(approach)
         lane = Box(
-            *(goal + out * 0.5 * approach.staging_m),
+            *(goal + out * 0.5 * staging_m),
             math.atan2(out[1], out[0]),
-            0.5 * approach.staging_m + approach.half_extent_along(src),
+            0.5 * staging_m + approach.half_extent_along(src),
             approach.half_extent_across(src),
         )
         others = state.boxes(exclude=(self.source, self.target))
@@ -192,7 +165,7 @@ class WayIns:
         self, state: PlanarState, src: Box, approach: Approach, slack_m: float = 0.0
     ) -> tuple[bool, float, float]:
         """Whether the block is on the way in of ``approach`` (out from its slot, within the
-        funnel around its line, widened by ``slack_m``) with its lane clear (by ``LANE_MARGIN_M``
+        funnel around its line, widened by ``slack_m``) with its lane clear (by ``lane_margin_m``
         less ``slack_m``), and its distances (m) out from the slot and across the line. The
         slack keeps a block already being pursued on its way in: at the edge of the lane's margin
         it otherwise went from pursuit to transport and back, neither bringing it in."""
@@ -201,11 +174,14 @@ class WayIns:
         goal, way_out = self.slot(state, approach)
         rel = src.center - goal
         out, lateral = float(rel @ way_out), float(rel @ perp(way_out))
+        c = self.cfg
         along_max, funnel = (
-            (LINE_ALONG_END_M, LINE_FUNNEL_END) if approach.end else (LINE_ALONG_M, LINE_FUNNEL)
+            (c.line_along_end_m, c.line_funnel_end) if approach.end else (c.line_along_m, c.line_funnel)
         )
-        on_line = LINE_OUT_M[0] < out < LINE_OUT_M[1] and abs(lateral) < along_max + funnel * out + slack_m
-        margin_m = max(LANE_MARGIN_M - slack_m, 0.0)
+        on_line = (
+            c.line_out_min_m < out < c.line_out_max_m and abs(lateral) < along_max + funnel * out + slack_m
+        )
+        margin_m = max(c.lane_margin_m - slack_m, 0.0)
         return on_line and self.lane_clear(state, src, goal, approach, margin_m), out, lateral
 
     def lane_clear(
@@ -214,10 +190,12 @@ class WayIns:
         src: Box,
         goal: np.ndarray,
         approach: Approach,
-        margin_m: float = LANE_MARGIN_M,
+        margin_m: float | None = None,
     ) -> bool:
         """Whether the block can travel from where it is to the slot of ``approach`` without
-        sweeping another block (``margin_m`` clear of it)."""
+        sweeping another block (``margin_m`` clear of it, by default ``lane_margin_m``)."""
+        if margin_m is None:
+            margin_m = self.cfg.lane_margin_m
         d = goal - src.center
         length = float(np.linalg.norm(d))
         if length < 1e-3:

@@ -33,16 +33,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from upp.sim.experts.config import ExpertConfig, Phase, PushIntent
-from upp.sim.experts.contact import (
-    END_FACES,
-    Contact,
-    ee_pose_at,
-    face_normal,
-    max_offset,
-    push_angle,
-)
+from upp.sim.experts.contact import END_FACES, Contact, ee_pose_at, face_normal, push_angle
 from upp.sim.experts.contact_planning import ContactPlan, ContactPlanning
-from upp.sim.experts.guards import EDGE_BAND_M, EdgeGuards
+from upp.sim.experts.guards import EdgeGuards
 from upp.sim.experts.motion import MotionLimits, SmoothTracker
 from upp.sim.experts.planner import Workspace
 from upp.sim.experts.pusher import PusherFootprint
@@ -68,11 +61,11 @@ class PushingExpert(EdgeGuards, ContactPlanning, ABC):
     task_name: str = ""
     guards_edges: bool = True
     """Whether pushes stop short of trapping the block at the workspace edge (see
-    ``EDGE_LOOKAHEAD_M``); off for a skill whose goals may lie that close to the edge."""
+    ``EdgeGuardConfig.edge_lookahead_m``); off for a skill whose goals may lie that close to the edge."""
     guards_shoving: bool = False
     """Whether a push that shoves another block off the workspace is broken off (see
-    ``SHOVE_M``); on for grouping, whose target must stay in reach. (Displacement and
-    singulation were measured without it; singulation pushes through its cluster by design.)"""
+    ``EdgeGuardConfig.shove_edge_m``); on for grouping, whose target must stay in reach.
+    (Displacement and singulation do without it; singulation pushes through its cluster by design.)"""
 
     def __init__(
         self,
@@ -176,7 +169,8 @@ class PushingExpert(EdgeGuards, ContactPlanning, ABC):
             if reason == "stalled":
                 self.avoid_faces = {self.plan.contact.face}
                 # Stuck near the edge (the block against it, or the EE at it): recover first.
-                self.recover_next = not self.workspace.shrunk(EDGE_BAND_M).contains(box.center)
+                band = self.cfg.edge_guard.edge_band_m
+                self.recover_next = not self.workspace.shrunk(band).contains(box.center)
         else:
             away = (
                 unit(state.ee_xy_m - box.center)
@@ -189,7 +183,7 @@ class PushingExpert(EdgeGuards, ContactPlanning, ABC):
 
     def _retreat(self, state: PlanarState) -> tuple[np.ndarray, float, float] | None:
         assert self.tracker is not None and self.retreat_target is not None
-        if np.linalg.norm(self.tracker.xy - self.retreat_target) < 0.005:
+        if np.linalg.norm(self.tracker.xy - self.retreat_target) < self.cfg.retreat_done_m:
             self.phase = Phase.APPROACH
             return None
         return self.retreat_target, self.tracker.yaw, self.cfg.engage_speed_m_s
@@ -200,7 +194,7 @@ class PushingExpert(EdgeGuards, ContactPlanning, ABC):
         if self.plan is not None:
             moved = np.linalg.norm(box.center - self.plan.source_pose[:2])
             turned = abs(angle_diff_mod_pi(box.theta, self.plan.source_pose[2]))
-            if moved > 0.01 or turned > 0.1:
+            if moved > self.cfg.approach_moved_m or turned > self.cfg.approach_turned_rad:
                 self.stats.count("moved_during_approach")
                 self.plan = None
         if self.plan is None:
@@ -226,7 +220,7 @@ class PushingExpert(EdgeGuards, ContactPlanning, ABC):
         wps = self.plan.waypoints
         while len(wps) > 1 and np.linalg.norm(self.tracker.xy - wps[0]) < self.cfg.waypoint_switch_m:
             wps.pop(0)
-        if len(wps) == 1 and np.linalg.norm(self.tracker.xy - wps[0]) < 0.008:
+        if len(wps) == 1 and np.linalg.norm(self.tracker.xy - wps[0]) < self.cfg.arrive_m:
             self.phase = Phase.PUSH
             self._push_start_xy = state.object_poses[:, :2].copy()
             self._best_progress = math.inf
@@ -239,7 +233,9 @@ class PushingExpert(EdgeGuards, ContactPlanning, ABC):
         box = state.box(self.source)
         face = self.plan.contact.face
         limit = self.cfg.replan_end_angle_rad if face in END_FACES else self.cfg.replan_angle_rad
-        if push_angle(box, face, intent.direction) > max(limit, self.plan.angle_rad + 0.17):
+        if push_angle(box, face, intent.direction) > max(
+            limit, self.plan.angle_rad + self.cfg.replan_slack_rad
+        ):
             self._start_retreat(state, "face_turned")
             return None
         if intent.sides_only and self.plan.sides_only and face in END_FACES:
@@ -253,7 +249,7 @@ class PushingExpert(EdgeGuards, ContactPlanning, ABC):
             self._start_retreat(state, "at_edge")
             self.recover_next = True
             return None
-        lim = max_offset(box, face, self.footprint)
+        lim = self._max_offset(box, face)
         offset = float(np.clip(self._offset_for(box, face, intent) + self.plan.offset_bias_m, -lim, lim))
         contact = Contact(face, offset)
         self.plan.contact = contact
@@ -266,7 +262,7 @@ class PushingExpert(EdgeGuards, ContactPlanning, ABC):
             others = state.boxes(exclude=(self.source,))
             if (
                 self.footprint.clearance(state.ee_xy_m, state.ee_yaw_rad, others)
-                < 0.5 * self.cfg.pad_clearance_m
+                < self.cfg.near_other_share * self.cfg.pad_clearance_m
             ):
                 self._start_retreat(state, "near_other_block")
                 return None
@@ -284,6 +280,6 @@ class PushingExpert(EdgeGuards, ContactPlanning, ABC):
         # Run the target ahead of the contact, straight into the face (the block travels along the
         # face normal; the lever arm steers it); the tracker bounds the speed.
         target = at_xy - face_normal(box, face) * self.cfg.push_lead_m
-        in_contact = np.linalg.norm(state.ee_xy_m - at_xy) < 0.006
+        in_contact = np.linalg.norm(state.ee_xy_m - at_xy) < self.cfg.in_contact_m
         speed = intent.speed_m_s if in_contact else min(intent.speed_m_s, self.cfg.engage_speed_m_s)
         return target, yaw, speed

@@ -92,10 +92,16 @@ def contact_half_width(face: int, pusher: PusherFootprint) -> float:
     return pusher.pad_half_m[0] if face in END_FACES else pusher.half_span_m
 
 
-def max_offset(box: Box, face: int, pusher: PusherFootprint, edge_margin_m: float = 0.006) -> float:
+def max_offset(
+    box: Box, face: int, pusher: PusherFootprint, edge_margin_m: float, min_offset_m: float
+) -> float:
     """Largest |offset| (m) keeping the contact's centre line ``edge_margin_m`` inside the face's
-    ends (for a face about as narrow as the contact, a small slack around the middle)."""
-    return max(face_half_length(box, face) - edge_margin_m - 0.5 * contact_half_width(face, pusher), 0.004)
+    ends, and at least ``min_offset_m`` (a face about as narrow as the contact: a small slack
+    around the middle). The expert's values are ``ContactConfig.face_end_margin_m`` and
+    ``min_offset_range_m`` (see ``ContactPlanning._max_offset``)."""
+    return max(
+        face_half_length(box, face) - edge_margin_m - 0.5 * contact_half_width(face, pusher), min_offset_m
+    )
 
 
 def ee_pose_at(

@@ -43,12 +43,22 @@ class ContactPlan:
 class ContactPlanning:
     """Candidate contacts, their choice among the sensible ones (seeded), and transit paths."""
 
+    def _max_offset(self, box: Box, face: int) -> float:
+        """:func:`~upp.sim.experts.contact.max_offset` with the configured margins."""
+        c = self.cfg.contact
+        return max_offset(box, face, self.footprint, c.face_end_margin_m, c.min_offset_range_m)
+
     def _pre_contact(self, box: Box, contact: Contact) -> tuple[np.ndarray, float] | None:
         """EE pose before moving onto ``contact``: ``standoff_m`` back from the face, or closer
         where the workspace edge leaves less room; None when even the contact is out of reach."""
         if not self.workspace.contains(ee_pose_at(box, contact, self.footprint)[0]):
             return None
-        for standoff in (self.cfg.standoff_m, 0.6 * self.cfg.standoff_m, 0.3 * self.cfg.standoff_m):
+        c = self.cfg.contact
+        for standoff in (
+            self.cfg.standoff_m,
+            c.near_standoff_share * self.cfg.standoff_m,
+            c.close_standoff_share * self.cfg.standoff_m,
+        ):
             pre_xy, yaw = ee_pose_at(box, contact, self.footprint, standoff)
             if self.workspace.contains(pre_xy):
                 return pre_xy, yaw
@@ -72,7 +82,7 @@ class ContactPlanning:
         patch = self.cfg.lever_deadband * contact_half_width(face, self.footprint)
         ramp = min(abs(turn) / self.cfg.lever_ramp_rad, 1.0)
         lever = math.copysign(patch * ramp, turn) + self.cfg.rotation_gain_m_per_rad * turn
-        lim = min(max_offset(box, face, self.footprint), self.cfg.max_rotation_offset_m)
+        lim = min(self._max_offset(box, face), self.cfg.max_rotation_offset_m)
         return float(np.clip(lever, -lim, lim))
 
     def _yaw_for(self, contact_yaw: float) -> float:
@@ -93,6 +103,7 @@ class ContactPlanning:
         """Reachable contacts whose push angle is within the limits, with sampling weights: around
         the offset the intent asks for, or (``spread``) anywhere along the face, for when that
         part of the face is pressed against a neighbour or out of reach."""
+        c = self.cfg.contact
         box = state.box(self.source)
         others = state.boxes(exclude=(self.source,))
         cands: list[tuple[float, Contact]] = []
@@ -105,13 +116,14 @@ class ContactPlanning:
                 continue
             weight = math.cos(angle) ** 2 * (self.cfg.end_face_weight if is_end else 1.0) + 1e-3
             if face in self.avoid_faces:
-                weight *= 0.2
+                weight *= c.avoid_face_weight
             base = self._offset_for(box, face, intent)
-            lim = max_offset(box, face, self.footprint)
+            lim = self._max_offset(box, face)
             if spread:
-                offsets = np.linspace(-lim, lim, 5)
+                offsets = np.linspace(-lim, lim, c.spread_samples)
             else:
-                offsets = np.clip(base + self.rng.normal(0.0, self.cfg.contact_jitter_m, 3), -lim, lim)
+                jitter = self.rng.normal(0.0, self.cfg.contact_jitter_m, c.jitter_samples)
+                offsets = np.clip(base + jitter, -lim, lim)
             for s in offsets.tolist():
                 contact = Contact(face, s)
                 touches = self._touches_others(box, contact, others)
@@ -119,7 +131,7 @@ class ContactPlanning:
                     continue
                 if touches and not self.may_touch_others():
                     continue
-                cands.append((weight * (0.05 if touches else 1.0), contact))
+                cands.append((weight * (c.touch_weight if touches else 1.0), contact))
         return cands
 
     def _touches_others(self, box: Box, contact: Contact, others: list[Box]) -> bool | None:
@@ -202,7 +214,8 @@ class ContactPlanning:
         assert self.tracker is not None
         goal_clear = float(min(b.signed_distance(goal_xy) for b in boxes)) - 1e-3
         r = self.footprint.radius_m
-        options = {min(r + self.cfg.transit_margin_m, goal_clear), min(r + 1e-3, goal_clear)}
+        tight = r + self.cfg.contact.tight_transit_margin_m
+        options = {min(r + self.cfg.transit_margin_m, goal_clear), min(tight, goal_clear)}
         for clearance in sorted(options, reverse=True):
             if clearance < self.cfg.min_transit_clearance_m:
                 continue

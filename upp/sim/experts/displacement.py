@@ -10,17 +10,10 @@ from __future__ import annotations
 import numpy as np
 
 from upp.sim.experts.base import PushingExpert
-from upp.sim.experts.config import PushIntent
+from upp.sim.experts.config import PushIntent, RouteConfig
 from upp.sim.experts.planner import NoPathError, Workspace, path_length, plan_path
 from upp.sim.experts.state import PlanarState
 from upp.sim.geometry import unit
-
-ROUTE_SWITCH_M = 0.03
-"""Aim at the next route point once the block's centre is this close to the current one."""
-ROUTE_STRAY_M = 0.05
-"""Re-plan the route when the block is this far from the leg it should be on."""
-ROUTE_EDGE_MARGIN_M = 0.04
-"""Route corners stay this far inside the EE workspace (room for the pusher behind the block)."""
 
 
 def find_block_route(
@@ -29,20 +22,22 @@ def find_block_route(
     goal_xy_m: np.ndarray,
     workspace: Workspace,
     rng: np.random.Generator,
+    cfg: RouteConfig,
     obstacles: list[int] | None = None,
 ) -> list[np.ndarray] | None:
     """Waypoints for the block's centre from where it is to ``goal_xy_m`` that keep it clear of the
     ``obstacles`` (default: every other block): first with room for a broadside sweep, then for an
-    end-on one; None when neither fits inside ``workspace`` (less a margin for the pusher)."""
+    end-on one (``cfg``'s clearances); None when neither fits inside ``workspace`` (less
+    ``cfg.edge_margin_m`` for the pusher)."""
     keep = obstacles if obstacles is not None else [i for i in range(state.n_objects) if i != source]
     others = state.boxes(exclude=tuple(i for i in range(state.n_objects) if i not in keep))
     start = state.object_poses[source, :2]
     half_length, half_width = state.half_extents[source]
     # The pusher must get behind the block, so the block's route keeps off the workspace edge.
-    region = workspace.shrunk(ROUTE_EDGE_MARGIN_M)
-    for clearance in (half_length + 0.01, half_width + 0.015):
+    region = workspace.shrunk(cfg.edge_margin_m)
+    for clearance in (half_length + cfg.broadside_clearance_m, half_width + cfg.end_on_clearance_m):
         try:
-            return list(plan_path(start, goal_xy_m, others, clearance, region, rng, jitter=0.1))
+            return list(plan_path(start, goal_xy_m, others, clearance, region, rng, jitter=cfg.jitter))
         except NoPathError:
             continue
     return None
@@ -54,10 +49,11 @@ def block_route(
     goal_xy_m: np.ndarray,
     workspace: Workspace,
     rng: np.random.Generator,
+    cfg: RouteConfig,
     obstacles: list[int] | None = None,
 ) -> list[np.ndarray]:
     """:func:`find_block_route`, else straight to the goal."""
-    route = find_block_route(state, source, goal_xy_m, workspace, rng, obstacles)
+    route = find_block_route(state, source, goal_xy_m, workspace, rng, cfg, obstacles)
     return route if route is not None else [np.asarray(goal_xy_m, dtype=np.float64)]
 
 
@@ -71,16 +67,21 @@ class DisplacementExpert(PushingExpert):
     def on_reset(self, state: PlanarState) -> None:
         assert self.task is not None and self.task.goal_xy_m is not None
         self.goal = np.asarray(self.task.goal_xy_m, dtype=np.float64)
-        self.route = block_route(state, self.source, self.goal, self.workspace, self.rng)
+        self.route = block_route(state, self.source, self.goal, self.workspace, self.rng, self.cfg.route)
 
     def intent(self, state: PlanarState) -> PushIntent:
+        d = self.cfg.displacement
         p = state.object_poses[self.source, :2]
-        while len(self.route) > 1 and np.linalg.norm(self.route[0] - p) < ROUTE_SWITCH_M:
+        while len(self.route) > 1 and np.linalg.norm(self.route[0] - p) < d.switch_m:
             self.route.pop(0)
-        if len(self.route) > 1 and np.linalg.norm(self.route[0] - p) > ROUTE_STRAY_M + ROUTE_SWITCH_M:
-            self.route = block_route(state, self.source, self.goal, self.workspace, self.rng)
+        if len(self.route) > 1 and np.linalg.norm(self.route[0] - p) > d.stray_m + d.switch_m:
+            self.route = block_route(state, self.source, self.goal, self.workspace, self.rng, self.cfg.route)
         remaining = path_length(p, np.array(self.route))
         to_goal = self.route[0] - p
         direction = unit(to_goal) if np.linalg.norm(to_goal) > 1e-4 else unit(self.goal - p + 1e-9)
-        speed = float(np.clip(0.02 + 0.6 * remaining, 0.03, self.cfg.push_speed_m_s))
+        speed = float(
+            np.clip(
+                d.speed_base_m_s + d.speed_gain_per_s * remaining, d.speed_min_m_s, self.cfg.push_speed_m_s
+            )
+        )
         return PushIntent(direction=direction, speed_m_s=speed, progress_m=remaining)

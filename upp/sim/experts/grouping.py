@@ -5,10 +5,10 @@ with the target's yaw (mod pi); the sim's predicate asks for centres within ``gr
 (5 cm) and yaws within ``grouping_delta_rad`` (15 deg). The expert works as an operator would,
 one error at a time, most important first:
 
-1. *turn* (yaw error above ``TURN_RAD``, with hysteresis): push a long side with a lever arm, the
-   block sliding sideways towards the staging point (unless another block or the workspace edge
-   is that way), until the yaw matches the target's (mod pi); a block that slides towards the
-   workspace edge while turning is turned from its other long side instead;
+1. *turn* (yaw error above ``turn_enter_rad``, until below ``turn_leave_rad``): push a long side
+   with a lever arm, the block sliding sideways towards the staging point (unless another block
+   or the workspace edge is that way), until the yaw matches the target's (mod pi); a block that
+   slides towards the workspace edge while turning is turned from its other long side instead;
 2. *transport*: push the block, its yaw held, along a clear route (around the other blocks and the
    target, well inside the workspace) to a staging point out from the slot; with the yaw held the
    block can only travel along its own axes, so it is pushed along the axis nearest the route
@@ -20,11 +20,11 @@ one error at a time, most important first:
    edge, transported so, and turned back once both its ends are within reach;
 3. *pursue*: once the block is out from the slot and within a funnel around the approach line
    (the line out from the slot along the way in) with nothing in the way (and, on an end
-   approach, its trailing end within the EE's reach), push it towards a point ``LOOKAHEAD_M``
+   approach, its trailing end within the EE's reach), push it towards a point ``lookahead_m``
    ahead on that line, correcting the yaw on the way (on an end approach a block still turned
    pursues a line moved out by the reach of its leading corner, which would otherwise catch the
    target's end); a block pursued out of the funnel's edge is kept on its way in a little longer
-   (at that edge, pursuit and transport took turns and the block stood still);
+   (at that edge, pursuit and transport would take turns and the block stand still);
 4. *press*: on the line and close, push it into the slot, aimed short by the reach of its leading
    corner while still turned; flush contact with the target's side finishes the alignment.
 
@@ -38,102 +38,45 @@ between the sides is broken at random), re-chosen if it becomes crowded or prove
 block reached its staging point and its lane was still refused), and given up for another one that
 the block already lies on (near that one's slot, its lane clear); the slot's position along the
 target is drawn per episode from the expert's seeded generator, so demonstrations vary.
+
+Each mode has its handler (``_on_turn``, ``_on_transport``, ...); :meth:`GroupingExpert.intent`
+picks the mode each tick and calls it. The tuned numbers are ``ExpertConfig.grouping``
+(:class:`~upp.sim.experts.config.GroupingConfig`, its ways in and repositioning pushes nested).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
-from upp.sim.experts.approach import APPROACHES, EDGE_MARGIN_M, GAP_M, Approach, WayIns
+from upp.sim.experts.approach import APPROACHES, Approach, WayIns
 from upp.sim.experts.base import PushingExpert
 from upp.sim.experts.config import GroupingMode, PushIntent
-from upp.sim.experts.contact import END_FACES, Contact, ee_pose_at, face_normal, max_offset
+from upp.sim.experts.contact import END_FACES, Contact, ee_pose_at, face_normal
 from upp.sim.experts.planner import path_length
 from upp.sim.experts.reposition import Reposition, detour_yaw, plan_reposition, pushing_face
 from upp.sim.experts.state import PlanarState
 from upp.sim.geometry import Box, angle_diff_mod_pi, box_gap, perp, unit
 
-SIDE_TIE_M = 0.03
-"""Route lengths to the two sides' staging points this close count as a tie (either side)."""
-SLOT_SHIFT_M = 0.008
-"""Half range of the random shift of the slot along the target's long axis."""
-LOOKAHEAD_M = 0.05
-"""How far ahead on the approach line the pursued point runs."""
-END_CLEAR_M = 0.002
-"""On an end approach, a block still turned from the target is pursued along a line moved out
-from the target's side by as much as its leading corner reaches past ``GAP_M``, plus this: on the
-line itself, the corner caught the target's end and shoved the target ahead of it."""
-END_SHIFT_MAX_M = 0.006
-"""... by this much at most (a block turned further, shifted that much more, was steered off the
-narrow funnel of its way in; such a turn is corrected against the target's side)."""
-TURN_RAD = (math.radians(30.0), math.radians(10.0))
-"""(enter, leave) bounds of the yaw error that start and end a turn (pushing a long side with a
-lever arm, the block sliding sideways); smaller errors are corrected on the way in."""
-TURN_SPEED_M_S = 0.05
-TURN_ROOM_M = 0.08
-"""Room needed on the side a block is turned towards."""
-PRESS_OUT_M = 0.06
-PRESS_ALONG_M = 0.02
-"""Close to the slot (``PRESS_OUT_M`` out, ``PRESS_ALONG_M`` off the line): press it in."""
-AXIS_KEEP_RAD = math.radians(70.0)
-"""In transport the block is pushed along one of its own axes (yaw held), the one nearest the
-route, until the route turns this far from it: a direction off the axes made the pusher flip
-between two faces, each push sliding the block along the face normal, not the route."""
-AXIS_MIN_COS = 0.25
-"""An axis further than about 75 degrees from the route is never taken (pushing across the route,
-now one way, now the other, made no progress where the useful axis was blocked)."""
-SWEEP_M = 0.03
-SWEEP_GAP_M = 0.003
-"""In transport the block is not pushed along an axis that brings it within ``SWEEP_GAP_M`` of
-another block in the next ``SWEEP_M``."""
-SWITCH_M = 0.03
-"""Aim at the next route point once the block's centre is this close to the current one."""
-STAGED_M = 0.015
-"""A block this close to the staging point while its way in is still refused (a neighbour in the
-lane that the approach's crowding check let pass) gives that way in up and takes another: it used
-to stay there, its pusher flipping between faces, until the episode ran out."""
-ADOPT_OUT_M = 0.07
-"""A block off its own approach's way in but on another's, at most this far out from that one's
-slot with its lane clear (it slid round the target, or was pushed against another of its sides),
-takes that approach: carried on to the chosen slot, it shoved the target along."""
-REPOSITION_MAX = 4
-"""Repositioning pushes per episode (see :mod:`upp.sim.experts.reposition`), at most."""
-REPOSITION_AGAIN_M = 0.04
-"""No repositioning push starts this close to where an earlier one did: the transport had carried
-the block back there, and the two went on undoing each other."""
-REPOSITION_TICKS = 60
-"""A repositioning push that has not finished in this many ticks is given up."""
-DETOUR_MAX = 2
-DETOUR_TICKS = 250
-"""Detours (see :meth:`GroupingExpert._start_detour`) per episode, at most, and ticks each may
-last before the block is turned back where it is."""
-DETOUR_ROOM_M = 0.01
-"""A detour ends once the EE, this much beyond the standoff, reaches both ends of the block
-turned back to the target's yaw."""
-TURN_EDGE_LOOK_M = 0.03
-"""A block being turned whose sideways slide would bring its centre within ``EDGE_MARGIN_M`` of
-the workspace edge in this much more travel is turned from its other long side instead (sliding
-the other way): turned on towards the edge, it left the EE no face to bring it back."""
-TURN_FLIPS_MAX = 3
-"""Switches of one turn to the other side, at most (where the other side proves unreachable,
-:meth:`GroupingExpert.alternative_intent` switches it back)."""
-FUNNEL_KEEP_M = 0.02
-"""A block being pursued (or pressed) stays on its way in until it leaves the funnel by this much
-more: at the funnel's edge, pursuit and transport took turns, each push given up a few ticks in
-as the other's direction turned the face away (the block did not move)."""
-FUNNEL_KEEP_TICKS = 50
-"""... for this many ticks at most (a block kept there that long had found no push to bring it in)."""
-SIDE_STEP_M = 0.003
-SIDE_STEP_LOOK_M = 0.03
-"""On an end approach, a block offset from its line towards the target by more than
-``SIDE_STEP_M``, its leading end within ``SIDE_STEP_LOOK_M`` of the target's end, is first pushed
-sideways onto the line: pursued on, its end-on push steered too little and its leading end shoved
-the target ahead of it along the line, off the workspace."""
-PRESS_SPEED_M_S = 0.04
-PRESS_MIN_M = 0.005
-"""A block at (or inside) its aimed distance from the slot is still pressed towards it this much."""
+
+@dataclass
+class _Tick:
+    """What one tick of :meth:`GroupingExpert.intent` sees: the target and source blocks, the
+    chosen approach's slot ``goal`` (2,) and the unit direction ``way_out`` (2,) of its way in, its
+    ``staging`` point (2,), the yaw error ``turn`` (rad) and, once the block is found on its way
+    in, its distances ``out`` from the slot and ``lateral`` across the line (m)."""
+
+    tgt: Box
+    src: Box
+    goal: np.ndarray
+    way_out: np.ndarray
+    staging: np.ndarray
+    turn: float
+    out: float = 0.0
+    lateral: float = 0.0
 
 
 class GroupingExpert(PushingExpert):
@@ -146,9 +89,17 @@ class GroupingExpert(PushingExpert):
         assert self.task is not None and self.task.target_index is not None
         tgt, src = state.box(self.task.target_index), state.box(self.source)
         near_side = 1.0 if float((src.center - tgt.center) @ tgt.axes[1]) >= 0 else -1.0
-        shift_m = float(self.rng.uniform(-SLOT_SHIFT_M, SLOT_SHIFT_M))
+        g = self.cfg.grouping
+        shift_m = float(self.rng.uniform(-g.slot_shift_m, g.slot_shift_m))
         self.ways = WayIns(
-            self.workspace, self.footprint, self.source, self.task.target_index, shift_m, self.rng
+            self.workspace,
+            self.footprint,
+            self.source,
+            self.task.target_index,
+            shift_m,
+            self.rng,
+            g.approach,
+            self.cfg.route,
         )
         # The approach whose staging point the block reaches by the shortest clear route; a near
         # tie between the two sides is broken at random (the near side more often) so that
@@ -162,8 +113,8 @@ class GroupingExpert(PushingExpert):
         best_end = min(ends, key=ends.__getitem__)
         if ends[best_end] < min(sides.values()):
             self.approach = best_end
-        elif abs(sides[near_side] - sides[-near_side]) < SIDE_TIE_M:
-            self.approach = Approach(near_side if self.rng.random() < 0.7 else -near_side)
+        elif abs(sides[near_side] - sides[-near_side]) < g.side_tie_m:
+            self.approach = Approach(near_side if self.rng.random() < g.near_side_probability else -near_side)
         else:
             self.approach = Approach(min(sides, key=sides.__getitem__))
         self.route: list[np.ndarray] | None = None
@@ -176,7 +127,7 @@ class GroupingExpert(PushingExpert):
         self.reposition_ticks = 0
         self.repositions = 0
         self.reposition_starts: list[np.ndarray] = []  # block centres (2,) where they began
-        self.funnel_kept = 0  # ticks the block was kept on its way in by FUNNEL_KEEP_M
+        self.funnel_kept = 0  # ticks the block was kept on its way in by funnel_keep_m
         self.detour: float | None = None  # the yaw the block is held at on a detour
         self.detours, self.detour_ticks = 0, 0
         self.side_stepping = False
@@ -200,61 +151,121 @@ class GroupingExpert(PushingExpert):
 
     # ----------------------------------------------------------------- intent
     def intent(self, state: PlanarState) -> PushIntent:
+        """The push of this tick's mode: :meth:`_next_mode` picks the mode (the most important
+        error first), then that mode's handler says how the block should move."""
+        tick = self._observe(state)
+        handlers: dict[GroupingMode, Callable[[PlanarState, _Tick], PushIntent]] = {
+            GroupingMode.TURN: self._on_turn,
+            GroupingMode.PRESS: self._on_press,
+            GroupingMode.PURSUE: self._on_pursue,
+            GroupingMode.REPOSITION: self._on_reposition,
+            GroupingMode.TRANSPORT: self._on_transport,
+        }
+        return handlers[self._next_mode(state, tick)](state, tick)
+
+    def _observe(self, state: PlanarState) -> _Tick:
+        """The blocks, the chosen approach's slot and staging point, and the yaw error this tick
+        (on a detour, the error from the detour's yaw; counts the detour's ticks)."""
         assert self.task is not None and self.task.target_index is not None
         tgt, src = state.box(self.task.target_index), state.box(self.source)
         goal, way_out = self.ways.slot(state, self.approach)
-        staging = goal + way_out * self.approach.staging_m
+        staging = goal + way_out * self.ways.staging_m(self.approach)
         turn = angle_diff_mod_pi(self._reference_yaw(src, tgt.theta), src.theta)
-        if abs(turn) > TURN_RAD[0] or (self.mode == GroupingMode.TURN and abs(turn) > TURN_RAD[1]):
-            if self.mode != GroupingMode.TURN:
-                self.mode, self.turn_flips = GroupingMode.TURN, 0
-                self.turn_sign = self._turn_sign(state, src, staging)
-            elif self.turn_flips < TURN_FLIPS_MAX and self._turn_runs_off(src):
-                self.stats.count("turn_flipped")
-                self.turn_sign, self.turn_flips = -self.turn_sign, self.turn_flips + 1
-            return PushIntent(self.turn_sign * src.axes[1], TURN_SPEED_M_S, 0.05 * abs(turn), turn, True)
-        ready, out, lateral = self._on_way_in(state, src) if self.detour is None else (False, 0.0, 0.0)
+        return _Tick(tgt, src, goal, way_out, staging, turn)
+
+    def _next_mode(self, state: PlanarState, tick: _Tick) -> GroupingMode:
+        """This tick's mode, one error at a time: a yaw error beyond the turn's bounds (``TURN``,
+        with hysteresis); the block on its way in (``PRESS`` close to the slot, else ``PURSUE``;
+        an approach the block already lies on is adopted, filling in ``tick``'s slot and its
+        distances out from it and across its line); a repositioning push under way
+        (``REPOSITION``); else ``TRANSPORT``. ``self.mode`` still holds the last tick's mode (the
+        handlers set it)."""
+        g = self.cfg.grouping
+        turn = abs(tick.turn)
+        if turn > g.turn_enter_rad or (self.mode == GroupingMode.TURN and turn > g.turn_leave_rad):
+            return GroupingMode.TURN
+        src = tick.src
+        ready, tick.out, tick.lateral = (
+            self._on_way_in(state, src) if self.detour is None else (False, 0.0, 0.0)
+        )
         if not ready and self.detour is None and self._adopt(state, src):
-            goal, way_out = self.ways.slot(state, self.approach)
-            ready, out, lateral = self._ready(state, src, self.approach)
+            tick.goal, tick.way_out = self.ways.slot(state, self.approach)
+            ready, tick.out, tick.lateral = self._ready(state, src, self.approach)
         if ready:
-            self.route = None
-            if out < PRESS_OUT_M and abs(lateral) < PRESS_ALONG_M:
-                self.mode = GroupingMode.PRESS
-                return self._press(src, goal, way_out, out, lateral, turn)
-            self.mode = GroupingMode.PURSUE
-            shift = self._corner_clearance(tgt, src, turn)
-            lateral -= float(shift @ perp(way_out))
-            step = self._side_step(tgt, src, goal + shift, out, turn)
-            return step or self._pursue(src, goal + shift, way_out, out, lateral, turn)
-        if self.mode == GroupingMode.REPOSITION:
-            step = self._repositioning(src, turn)
-            if step is not None:
-                return step
+            close = tick.out < g.press_out_m and abs(tick.lateral) < g.press_along_m
+            return GroupingMode.PRESS if close else GroupingMode.PURSUE
+        return GroupingMode.REPOSITION if self.mode == GroupingMode.REPOSITION else GroupingMode.TRANSPORT
+
+    def _on_turn(self, state: PlanarState, tick: _Tick) -> PushIntent:
+        """``TURN``: push a long side with a lever arm, the block sliding sideways. Entering the
+        mode picks the side (towards the staging point where there is room, :meth:`_turn_sign`);
+        a turn sliding the block towards the workspace edge switches to the other side."""
+        g, src = self.cfg.grouping, tick.src
+        if self.mode != GroupingMode.TURN:
+            self.mode, self.turn_flips = GroupingMode.TURN, 0
+            self.turn_sign = self._turn_sign(state, src, tick.staging)
+        elif self.turn_flips < g.turn_flips_max and self._turn_runs_off(src):
+            self.stats.count("turn_flipped")
+            self.turn_sign, self.turn_flips = -self.turn_sign, self.turn_flips + 1
+        progress = g.turn_progress_m_per_rad * abs(tick.turn)
+        return PushIntent(self.turn_sign * src.axes[1], g.turn_speed_m_s, progress, tick.turn, True)
+
+    def _on_press(self, state: PlanarState, tick: _Tick) -> PushIntent:
+        """``PRESS``: on the line and close to the slot, push the block in (:meth:`_press`)."""
+        self.route = None
+        self.mode = GroupingMode.PRESS
+        return self._press(tick.src, tick.goal, tick.way_out, tick.out, tick.lateral, tick.turn)
+
+    def _on_pursue(self, state: PlanarState, tick: _Tick) -> PushIntent:
+        """``PURSUE``: follow the block along its way in (:meth:`_pursue`), on an end approach along
+        a line kept clear of the target's end (:meth:`_corner_clearance`), first stepping the
+        block sideways onto it where its leading end is about to reach the target's
+        (:meth:`_side_step`)."""
+        self.route = None
+        self.mode = GroupingMode.PURSUE
+        src, turn = tick.src, tick.turn
+        shift = self._corner_clearance(tick.tgt, src, turn)
+        lateral = tick.lateral - float(shift @ perp(tick.way_out))
+        step = self._side_step(tick.tgt, src, tick.goal + shift, tick.out, turn)
+        return step or self._pursue(src, tick.goal + shift, tick.way_out, tick.out, lateral, turn)
+
+    def _on_reposition(self, state: PlanarState, tick: _Tick) -> PushIntent:
+        """``REPOSITION``: the repositioning push under way; once it is done (or given up), the
+        transport resumes in the same tick."""
+        step = self._repositioning(tick.src, tick.turn)
+        return step if step is not None else self._on_transport(state, tick)
+
+    def _on_transport(self, state: PlanarState, tick: _Tick) -> PushIntent:
+        """``TRANSPORT``: along a clear route to the staging point, the yaw held (the block pushed
+        along its own axes, :meth:`_along_axis`), first freeing a face the EE cannot reach
+        (:meth:`_free_axis_face`). Entering the mode plans a new route and reconsiders the way
+        in; a block at its staging point whose way in is still refused gives that way in up."""
+        src = tick.src
         if self.mode != GroupingMode.TRANSPORT:
             self.mode, self.route = GroupingMode.TRANSPORT, None  # (re-)enter: plan a new route
             self.transport_axis = None
             self._reconsider(state)
-        elif self.detour is None and np.linalg.norm(src.center - staging) < STAGED_M:
+        elif self.detour is None and np.linalg.norm(src.center - tick.staging) < self.cfg.grouping.staged_m:
             # At the staging point and its way in still refused: give it up, take another.
             self.stats.count("staging_blocked")
             self.blocked.add(self.approach)
             self._reconsider(state, force=True)
         goal, way_out = self.ways.slot(state, self.approach)
-        staging = goal + way_out * self.approach.staging_m
+        staging = goal + way_out * self.ways.staging_m(self.approach)
         route_intent = self._transport(state, staging)
-        intent = self._along_axis(state, src, route_intent, turn)
-        return self._free_axis_face(state, src, route_intent.direction, turn) or intent
+        intent = self._along_axis(state, src, route_intent, tick.turn)
+        return self._free_axis_face(state, src, route_intent.direction, tick.turn) or intent
 
     def _on_way_in(self, state: PlanarState, src: Box) -> tuple[bool, float, float]:
         """:meth:`WayIns.ready` of the chosen approach, a block being pursued kept on it within
-        ``FUNNEL_KEEP_M`` more of the funnel for ``FUNNEL_KEEP_TICKS`` ticks at most."""
+        ``funnel_keep_m`` more of the funnel for ``funnel_keep_ticks`` ticks at most."""
+        g = self.cfg.grouping
         ready = self._ready(state, src, self.approach)
         if ready[0] or self.mode not in (GroupingMode.PURSUE, GroupingMode.PRESS):
             self.funnel_kept = 0
             return ready
-        kept = self._ready(state, src, self.approach, FUNNEL_KEEP_M)
-        if not kept[0] or self.funnel_kept >= FUNNEL_KEEP_TICKS:
+        kept = self._ready(state, src, self.approach, g.funnel_keep_m)
+        if not kept[0] or self.funnel_kept >= g.funnel_keep_ticks:
             return ready
         self.funnel_kept += 1
         return kept
@@ -264,12 +275,12 @@ class GroupingExpert(PushingExpert):
     ) -> tuple[bool, float, float]:
         """:meth:`WayIns.ready`, and on an end approach the EE able to reach the block's trailing
         end, the only face that pushes it along the way in: with that end beyond the workspace
-        edge or hidden by a neighbour, the pursuit pushed the block to and fro across the line
-        from its long sides until the episode ran out; the transport frees the end first (a
-        repositioning push or a detour). Not within ``PRESS_OUT_M`` of the slot, where a press on
+        edge or hidden by a neighbour, the pursuit would push the block to and fro across the line
+        from its long sides without bringing it in; the transport frees the end first (a
+        repositioning push or a detour). Not within ``press_out_m`` of the slot, where a press on
         any face (obliquely, the block's corner against the target's side) still brings it in."""
         ready, out, lateral = self.ways.ready(state, src, approach, slack_m)
-        if ready and approach.end and out >= PRESS_OUT_M:
+        if ready and approach.end and out >= self.cfg.grouping.press_out_m:
             way_out = approach.direction(state.box(self.task.target_index))
             trailing = 0 if float(src.axes[0] @ way_out) > 0 else 2  # (face 0's normal: +long axis)
             ready = self._face_reachable(src, trailing, state.boxes(exclude=(self.source,)))
@@ -284,6 +295,7 @@ class GroupingExpert(PushingExpert):
         None when the face is reachable or neither applies."""
         if self.transport_axis is None:
             return None
+        g = self.cfg.grouping
         others = state.boxes(exclude=(self.source,))
 
         def reachable(box: Box, face: int) -> bool:
@@ -291,15 +303,15 @@ class GroupingExpert(PushingExpert):
 
         def sweep_clear(box: Box) -> bool:
             inside = self.workspace.contains(box.center)
-            return inside and all(box_gap(box, o) > SWEEP_GAP_M for o in others)
+            return inside and all(box_gap(box, o) > g.sweep_gap_m for o in others)
 
         if reachable(src, pushing_face(self.transport_axis)):
             return None
         push = None
-        again = any(np.linalg.norm(src.center - p) < REPOSITION_AGAIN_M for p in self.reposition_starts)
-        if self.repositions < REPOSITION_MAX and not again:
+        again = any(np.linalg.norm(src.center - p) < g.reposition.again_m for p in self.reposition_starts)
+        if self.repositions < g.reposition.max_pushes and not again:
             # (not again where an earlier one began: the transport pushed it back there)
-            push = plan_reposition(src, self.transport_axis, reachable, sweep_clear, route_dir)
+            push = plan_reposition(src, self.transport_axis, reachable, sweep_clear, route_dir, g.reposition)
         if push is None:
             return self._start_detour(state, src, pushing_face(self.transport_axis))
         self.stats.count("reposition")
@@ -313,10 +325,11 @@ class GroupingExpert(PushingExpert):
         repositioning push frees it, turn the block with its long side to that edge (the
         transport then brings it away broadside, :meth:`_reference_yaw` ends the detour); None
         (no detour) for a long side, an end out of reach for other reasons, or when
-        ``DETOUR_MAX`` detours were made."""
-        if self.detour is not None or self.detours >= DETOUR_MAX or face not in END_FACES:
+        ``max_detours`` detours were made."""
+        max_detours = self.cfg.grouping.reposition.max_detours
+        if self.detour is not None or self.detours >= max_detours or face not in END_FACES:
             return None
-        lim = max_offset(src, face, self.footprint)
+        lim = self._max_offset(src, face)
         if any(self._pre_contact(src, Contact(face, s)) is not None for s in (0.0, -lim, lim)):
             return None  # (within reach of the edge: a neighbour is in the way)
         reach_m = self.footprint.radius_m + self.cfg.standoff_m
@@ -329,17 +342,18 @@ class GroupingExpert(PushingExpert):
     def _reference_yaw(self, src: Box, target_yaw: float) -> float:
         """The yaw the block is brought to: the target's, or on a detour the detour's, until the
         EE would reach both ends of the block turned back to the target's yaw where it is now
-        (or ``DETOUR_TICKS`` have passed). Called once a tick: it counts the detour's ticks."""
+        (or ``detour_ticks`` have passed). Called once a tick: it counts the detour's ticks."""
         if self.detour is None:
             return target_yaw
+        r = self.cfg.grouping.reposition
         self.detour_ticks += 1
         back = src.moved(src.x, src.y, target_yaw)
-        standoff = self.cfg.standoff_m + DETOUR_ROOM_M
+        standoff = self.cfg.standoff_m + r.detour_room_m
         in_reach = all(
             self.workspace.contains(ee_pose_at(back, Contact(face, 0.0), self.footprint, standoff)[0])
             for face in END_FACES
         )
-        if in_reach or self.detour_ticks > DETOUR_TICKS:
+        if in_reach or self.detour_ticks > r.detour_ticks:
             self.stats.count("detour_done" if in_reach else "detour_timeout")
             self.detour = None
             return target_yaw
@@ -348,14 +362,14 @@ class GroupingExpert(PushingExpert):
     def _face_reachable(self, box: Box, face: int, others: list[Box]) -> bool:
         """Whether the EE can push ``face`` of ``box`` somewhere along it: the pre-contact pose
         inside the workspace and the pads clear of the ``others``."""
-        lim = max_offset(box, face, self.footprint)
+        lim = self._max_offset(box, face)
         offsets = (0.0, -0.5 * lim, 0.5 * lim, -lim, lim)
         return any(self._touches_others(box, Contact(face, s), others) is False for s in offsets)
 
     def _repositioning(self, src: Box, turn: float) -> PushIntent | None:
         """The repositioning push under way, its yaw held; None once it is done (or given up),
         the transport then resuming along a new route."""
-        if self.reposition is not None and self.reposition_ticks < REPOSITION_TICKS:
+        if self.reposition is not None and self.reposition_ticks < self.cfg.grouping.reposition.push_ticks:
             start, push = self.reposition
             moved_m = float((src.center - start) @ push.direction)
             if moved_m < push.distance_m:
@@ -374,13 +388,14 @@ class GroupingExpert(PushingExpert):
         it (no face flip-flop); never an axis that sweeps the block into another one (the target
         included). A block held at its yaw can only travel along its axes, so a route off them
         is followed in a zig-zag (as an operator does)."""
+        g = self.cfg.grouping
         axes = [src.axes[0], src.axes[1], -src.axes[0], -src.axes[1]]
         cos = [float(a @ intent.direction) for a in axes]
         clear = [
-            c > AXIS_MIN_COS and self._sweep_clear(state, src, a) for a, c in zip(axes, cos, strict=True)
+            c > g.axis_min_cos and self._sweep_clear(state, src, a) for a, c in zip(axes, cos, strict=True)
         ]
         keep = self.transport_axis
-        if keep is None or cos[keep] < math.cos(AXIS_KEEP_RAD) or not clear[keep]:
+        if keep is None or cos[keep] < math.cos(g.axis_keep_rad) or not clear[keep]:
             options = [k for k in range(4) if clear[k]]
             if not options:  # every axis towards the aim is blocked: steer round freely
                 self.transport_axis = None
@@ -395,65 +410,77 @@ class GroupingExpert(PushingExpert):
         from the target by ``turn`` reaches ``half_length * |sin(turn)|`` further towards it
         (its corner leads), so it is aimed that much short of the slot: the corner touches the
         target's side and the block turns flush against it instead of shoving the target."""
+        g = self.cfg.grouping
         short = 0.0 if self.approach.end else src.half_length_m * abs(math.sin(turn))
         # Never away from the target: a block already that close is pressed gently on (its
         # corner against the target's side turns it flush).
-        to = -way_out * max(out - short, PRESS_MIN_M) - perp(way_out) * lateral
+        to = -way_out * max(out - short, g.press_min_m) - perp(way_out) * lateral
         direction = unit(to)
-        progress = max(out - short, 0.0) + abs(lateral) + 0.05 * abs(turn)
-        return PushIntent(direction, PRESS_SPEED_M_S, progress, turn, sides_only=not self.approach.end)
+        progress = max(out - short, 0.0) + abs(lateral) + g.turn_progress_m_per_rad * abs(turn)
+        return PushIntent(direction, g.press_speed_m_s, progress, turn, sides_only=not self.approach.end)
 
     def _pursue(
         self, src: Box, goal: np.ndarray, way_out: np.ndarray, out: float, lateral: float, turn: float
     ) -> PushIntent:
-        """Push the block towards a point ``LOOKAHEAD_M`` ahead on the approach line (out from
-        ``goal`` along the way in), turning it to the target's yaw (mod pi) on the way."""
-        aim = goal + way_out * max(out - LOOKAHEAD_M, PRESS_OUT_M * 0.5)
+        """Push the block towards a point ``lookahead_m`` ahead on the approach line (out from
+        ``goal`` along the way in, not closer than half ``press_out_m``), turning it to the
+        target's yaw (mod pi) on the way."""
+        g = self.cfg.grouping
+        aim = goal + way_out * max(out - g.lookahead_m, g.press_out_m * 0.5)
         to = aim - src.center
         direction = unit(to) if np.linalg.norm(to) > 1e-4 else -way_out
-        speed = float(np.clip(0.02 + 0.5 * out, 0.03, self.cfg.push_speed_m_s))
-        return PushIntent(direction, speed, out + abs(lateral) + 0.05 * abs(turn), turn)
+        speed = float(
+            np.clip(
+                g.route_speed_base_m_s + g.route_speed_gain_per_s * out,
+                g.route_speed_min_m_s,
+                self.cfg.push_speed_m_s,
+            )
+        )
+        return PushIntent(direction, speed, out + abs(lateral) + g.turn_progress_m_per_rad * abs(turn), turn)
 
     def _side_step(
         self, tgt: Box, src: Box, line_goal: np.ndarray, out: float, turn: float
     ) -> PushIntent | None:
         """On an end approach, the push that moves the block sideways, away from the target, onto
         its line through ``line_goal`` before its leading end reaches the target's end (see
-        ``SIDE_STEP_M``); None when it is on its line (or not about to reach that end)."""
+        ``GroupingConfig.side_step_look_m``); None when it is on its line (or not about to reach
+        that end)."""
         stepping, self.side_stepping = self.side_stepping, False
         if not self.approach.end:
             return None
+        g = self.cfg.grouping
         away = self.approach.side * tgt.axes[1]
         toward_m = float((line_goal - src.center) @ away)  # the block's offset towards the target
         target_end_m = tgt.half_length_m - self.approach.end * self.ways.shift_m  # (from the slot)
         end_gap_m = out - src.half_length_m - target_end_m
-        if toward_m <= SIDE_STEP_M or not -SIDE_STEP_M < end_gap_m < SIDE_STEP_LOOK_M:
+        if toward_m <= g.side_step_m or not -g.side_step_m < end_gap_m < g.side_step_look_m:
             return None
         if not stepping:
             self.stats.count("side_step")
         self.side_stepping = True
-        return PushIntent(away, PRESS_SPEED_M_S, toward_m, turn, sides_only=True)
+        return PushIntent(away, g.press_speed_m_s, toward_m, turn, sides_only=True)
 
     def _corner_clearance(self, tgt: Box, src: Box, turn: float) -> np.ndarray:
         """The shift (2,) of an end approach's line out from the target's side that keeps the
-        leading corner of the block, still turned by ``turn``, ``END_CLEAR_M`` clear of the target
-        (see ``END_CLEAR_M``, ``END_SHIFT_MAX_M``); zero for a broadside approach or a block
-        turned little enough."""
+        leading corner of the block, still turned by ``turn``, ``end_clear_m`` clear of the target
+        (see ``GroupingConfig.end_clear_m``, ``end_shift_max_m``); zero for a broadside approach
+        or a block turned little enough."""
         if not self.approach.end:
             return np.zeros(2)
+        g = self.cfg.grouping
         reach_m = src.half_length_m * abs(math.sin(turn)) - src.half_width_m * (1.0 - math.cos(turn))
-        shift_m = float(np.clip(reach_m - GAP_M + END_CLEAR_M, 0.0, END_SHIFT_MAX_M))
+        shift_m = float(np.clip(reach_m - g.approach.gap_m + g.end_clear_m, 0.0, g.end_shift_max_m))
         return self.approach.side * tgt.axes[1] * shift_m
 
     def _adopt(self, state: PlanarState, src: Box) -> bool:
         """Take the approach (not yet blocked) on whose way in the block already lies, at most
-        ``ADOPT_OUT_M`` out from its slot (the nearest); whether one was taken."""
+        ``adopt_out_m`` out from its slot (the nearest); whether one was taken."""
         near: tuple[float, Approach] | None = None
         for approach in APPROACHES:
             if approach == self.approach or approach in self.blocked:
                 continue
             ready, out, _ = self._ready(state, src, approach)
-            if ready and out < ADOPT_OUT_M and (near is None or out < near[0]):
+            if ready and out < self.cfg.grouping.adopt_out_m and (near is None or out < near[0]):
                 near = (out, approach)
         if near is None:
             return False
@@ -475,42 +502,54 @@ class GroupingExpert(PushingExpert):
 
     def _transport(self, state: PlanarState, staging: np.ndarray) -> PushIntent:
         """Follow a route (around the other blocks and the target) to the staging point."""
+        g = self.cfg.grouping
         p = state.object_poses[self.source, :2]
         if not self.route:
             self.route = self.ways.route(state, staging) or [staging]
         self.route[-1] = staging  # the target may have moved a little
-        while len(self.route) > 1 and np.linalg.norm(self.route[0] - p) < SWITCH_M:
+        while len(self.route) > 1 and np.linalg.norm(self.route[0] - p) < g.switch_m:
             self.route.pop(0)
         remaining = path_length(p, np.array(self.route))
         to = self.route[0] - p
         direction = unit(to) if np.linalg.norm(to) > 1e-4 else unit(staging - p + 1e-9)
-        speed = float(np.clip(0.02 + 0.5 * remaining, 0.03, self.cfg.push_speed_m_s))
-        return PushIntent(direction, speed, progress_m=remaining + self.approach.staging_m)
+        speed = float(
+            np.clip(
+                g.route_speed_base_m_s + g.route_speed_gain_per_s * remaining,
+                g.route_speed_min_m_s,
+                self.cfg.push_speed_m_s,
+            )
+        )
+        return PushIntent(direction, speed, progress_m=remaining + self.ways.staging_m(self.approach))
 
     def _sweep_clear(self, state: PlanarState, src: Box, direction: np.ndarray) -> bool:
-        """Whether the block can travel ``SWEEP_M`` along ``direction`` (its yaw held) without
-        coming within ``SWEEP_GAP_M`` of another block."""
+        """Whether the block can travel ``sweep_m`` along ``direction`` (its yaw held) without
+        coming within ``sweep_gap_m`` of another block."""
+        g = self.cfg.grouping
         others = state.boxes(exclude=(self.source,))
-        path = [src.center + direction * d for d in np.linspace(0.01, SWEEP_M, 3)]
-        return all(box_gap(src.moved(*c, src.theta), o) > SWEEP_GAP_M for c in path for o in others)
+        path = [src.center + direction * d for d in np.linspace(g.sweep_start_m, g.sweep_m, g.sweep_samples)]
+        return all(box_gap(src.moved(*c, src.theta), o) > g.sweep_gap_m for c in path for o in others)
 
     def _turn_runs_off(self, src: Box) -> bool:
         """Whether the block being turned slides towards the workspace edge (see
-        ``TURN_EDGE_LOOK_M``) while turning it from its other side would slide it back inwards."""
-        region = self.workspace.shrunk(EDGE_MARGIN_M)
-        slide = self.turn_sign * src.axes[1] * TURN_EDGE_LOOK_M
+        ``GroupingConfig.turn_edge_look_m``) while turning it from its other side would slide it
+        back inwards."""
+        g = self.cfg.grouping
+        region = self.workspace.shrunk(g.approach.edge_margin_m)
+        slide = self.turn_sign * src.axes[1] * g.turn_edge_look_m
         return not region.contains(src.center + slide) and region.contains(src.center - slide)
 
     def _turn_sign(self, state: PlanarState, src: Box, aim: np.ndarray) -> float:
         """Which way (+-1 along the block's short axis) to push a block being turned: towards
         ``aim`` (turning on the way), unless that way is blocked by another block or the edge."""
+        g = self.cfg.grouping
         toward = 1.0 if float(src.axes[1] @ (aim - src.center)) >= 0 else -1.0
-        region = self.workspace.shrunk(EDGE_MARGIN_M)
+        region = self.workspace.shrunk(g.approach.edge_margin_m)
         others = state.boxes(exclude=(self.source,))
+        room = np.linspace(g.turn_room_start_m, g.turn_room_m, g.turn_room_samples)
         for sign in (toward, -toward):
-            path = [src.center + sign * src.axes[1] * d for d in np.linspace(0.02, TURN_ROOM_M, 4)]
+            path = [src.center + sign * src.axes[1] * d for d in room]
             if region.contains(path[-1]) and all(
-                box_gap(src.moved(*c, src.theta), o) > 0.005 for c in path for o in others
+                box_gap(src.moved(*c, src.theta), o) > g.turn_room_gap_m for c in path for o in others
             ):
                 return sign
         return toward

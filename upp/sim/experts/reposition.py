@@ -27,13 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from upp.sim.experts.config import RepositionConfig
 from upp.sim.experts.planner import Workspace
 from upp.sim.geometry import Box
-
-REPOSITION_STEPS_M = (0.02, 0.035, 0.05, 0.07)
-"""Lengths of the repositioning pushes tried, the shortest first."""
-SWEEP_SAMPLES = 4
-"""Poses checked along a candidate push (its sweep must stay clear of the other blocks)."""
 
 
 def axis_directions(box: Box) -> list[np.ndarray]:
@@ -67,12 +63,14 @@ def plan_reposition(
     reachable: Callable[[Box, int], bool],
     sweep_clear: Callable[[Box], bool],
     preferred: np.ndarray,
+    cfg: RepositionConfig,
 ) -> Reposition | None:
     """The shortest push of ``box`` along one of its other axes (yaw held) after which the face
     that moves it along ``wanted_axis`` is reachable; among equally short ones, the one whose
     direction is nearest ``preferred`` (unit (2,), e.g. the block's route). ``reachable(box,
     face)`` says whether the EE can push ``face`` of a block at that pose, ``sweep_clear(box)``
-    whether the block may stand there; None when no tried push frees the face."""
+    whether the block may stand there (checked at ``cfg.sweep_samples`` poses along the push);
+    the lengths ``cfg.steps_m`` are tried; None when no tried push frees the face."""
     if not np.all(np.isfinite(preferred)) or abs(float(np.linalg.norm(preferred)) - 1.0) > 1e-6:
         raise ValueError(f"preferred must be a unit (2,) vector, got {np.asarray(preferred).tolist()}")
     face = pushing_face(wanted_axis)
@@ -81,12 +79,11 @@ def plan_reposition(
         k for k in range(4) if k != wanted_axis and reachable(box, pushing_face(k))
     ]  # (the wanted one is unreachable, else there is nothing to free)
     candidates.sort(key=lambda k: -float(directions[k] @ preferred))
-    for distance in REPOSITION_STEPS_M:
+    samples = cfg.sweep_samples
+    for distance in cfg.steps_m:
         for k in candidates:
             d = directions[k]
-            poses = [
-                box.center + d * s for s in np.linspace(distance / SWEEP_SAMPLES, distance, SWEEP_SAMPLES)
-            ]
+            poses = [box.center + d * s for s in np.linspace(distance / samples, distance, samples)]
             moved = [box.moved(p[0], p[1], box.theta) for p in poses]
             if all(sweep_clear(b) for b in moved) and reachable(moved[-1], face):
                 return Reposition(k, d, distance, wanted_axis)

@@ -15,12 +15,6 @@ from upp.sim.experts.config import PushIntent
 from upp.sim.experts.state import PlanarState
 from upp.sim.geometry import box_gap, unit
 
-CLEAR_MARGIN_M = 0.03
-"""Keep pushing until the clearance exceeds r by this much (the env ends the episode at r)."""
-TOUCH_GAP_M = 0.01
-NEIGHBOUR_BEND = 0.0
-"""How much the push bends away from a neighbour within ``TOUCH_GAP_M`` (0 = straight)."""
-
 
 class SingulationExpert(PushingExpert):
     """Push the source block along ``task.direction_xy`` until it is isolated."""
@@ -46,20 +40,26 @@ class SingulationExpert(PushingExpert):
         p = state.object_poses[self.source, :2]
         others = np.delete(state.object_poses[:, :2], self.source, axis=0)
         clearance = float(np.min(np.linalg.norm(others - p, axis=1))) if len(others) else np.inf
-        shortfall = max(self.clearance_r_m + CLEAR_MARGIN_M - clearance, 0.0)
-        speed = float(np.clip(0.03 + 0.5 * shortfall, 0.03, self.cfg.push_speed_m_s))
+        c = self.cfg.singulation
+        shortfall = max(self.clearance_r_m + c.clear_margin_m - clearance, 0.0)
+        speed = float(
+            np.clip(
+                c.speed_base_m_s + c.speed_gain_per_s * shortfall, c.speed_min_m_s, self.cfg.push_speed_m_s
+            )
+        )
         return PushIntent(self._direction(state), speed, progress_m=shortfall)
 
     def _direction(self, state: PlanarState) -> np.ndarray:
         """The prompted direction, bent away from neighbours the block still touches (as an
         operator steers a block out of a stack rather than dragging its neighbour along)."""
+        c = self.cfg.singulation
         src = state.box(self.source)
         away = np.zeros(2)
         for j, other in enumerate(state.boxes()):
-            if j != self.source and box_gap(src, other) < TOUCH_GAP_M:
+            if j != self.source and box_gap(src, other) < c.touch_gap_m:
                 offset = src.center - other.center
                 away += offset / max(float(np.linalg.norm(offset)), 1e-6)
         if not np.any(away):
             return self.direction
         lateral = away - (away @ self.direction) * self.direction  # only bend, never reverse
-        return unit(self.direction + NEIGHBOUR_BEND * lateral)
+        return unit(self.direction + c.neighbour_bend * lateral)

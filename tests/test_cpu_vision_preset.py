@@ -19,7 +19,8 @@ CAMERA_ONLY = {keys.IMAGE_TABLE, keys.IMAGE_WRIST, keys.STATE, keys.GOAL}
 
 def _policy_and_batch(tmp_path: Path) -> tuple[Policy, dict[str, torch.Tensor]]:
     cfg = compose_config("train", ["experiment=cpu_vision"], output_dir=tmp_path)
-    policy = instantiate(cfg.model)
+    # (.to() runs nn.Module._apply over every submodule: the crop must not shadow it)
+    policy = instantiate(cfg.model).to("cpu", torch.float32)
     h, w = cfg.shape.image_height, cfg.shape.image_width
     ds = SyntheticPushDataset(4, cfg.shape.n_obs_steps, cfg.shape.horizon, h, w)
     policy.set_normalization(dataset_stats(ds))

@@ -98,15 +98,15 @@ class PromptAwareCrop(nn.Module):
         for cam in self.cameras:
             img = batch[cam]
             windows[cam] = self._window(b, img.shape[-2], img.shape[-1], img.device)
-            out[cam] = self._apply(img, *windows[cam])
+            out[cam] = self._crop(img, *windows[cam])
         top, left = windows[keys.IMAGE_TABLE]
         if keys.GOAL_IMAGE in batch:
-            out[keys.GOAL_IMAGE] = self._apply(batch[keys.GOAL_IMAGE], top, left)
+            out[keys.GOAL_IMAGE] = self._crop(batch[keys.GOAL_IMAGE], top, left)
         if keys.GOAL in batch:
             out[keys.GOAL] = crop_goal_vector(batch[keys.GOAL], top, left, (h, w), (ch, cw))
         return out
 
-    def _apply(self, images: Tensor, top: Tensor, left: Tensor) -> Tensor:
+    def _crop(self, images: Tensor, top: Tensor, left: Tensor) -> Tensor:
         ch, cw = self.crop_size(images.shape[-2], images.shape[-1])
         if not self.training:  # same window for all samples: a plain slice
             t0, l0 = (int(images.shape[-2]) - ch) // 2, (int(images.shape[-1]) - cw) // 2

@@ -40,6 +40,36 @@ SCENES = {
 }
 
 _ENVS: dict = {}
+_OVERRIDES: tuple[str, ...] = ()
+
+
+def expert_config(overrides: tuple[str, ...]):
+    """``ExpertConfig`` with dotted ``key=value`` overrides (``grouping.turn_enter_rad=0.6``)."""
+    import dataclasses
+
+    from upp.sim.experts import ExpertConfig
+
+    def replace(obj, path: list[str], value: str):
+        field = path[0]
+        if not hasattr(obj, field):
+            raise ValueError(f"--set {'.'.join(path)}: {type(obj).__name__} has no field {field!r}")
+        current = getattr(obj, field)
+        if len(path) > 1:
+            return dataclasses.replace(obj, **{field: replace(current, path[1:], value)})
+        return dataclasses.replace(obj, **{field: type(current)(value)})
+
+    cfg = ExpertConfig()
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--set expects key=value, got {item!r}")
+        cfg = replace(cfg, key.split("."), value)
+    return cfg
+
+
+def _init_worker(overrides: tuple[str, ...]) -> None:
+    global _OVERRIDES
+    _OVERRIDES = overrides
 
 
 HELD_OUT_SEED_OFFSET = 10_000
@@ -54,7 +84,8 @@ def _episode(task: str, seed: int) -> dict:
 
     if task not in _ENVS:
         _ENVS[task] = PushEnv(EnvConfig(scene=SCENES[task]))
-    ep = run_expert_episode(_ENVS[task], seed, record=False)
+    config = expert_config(_OVERRIDES) if _OVERRIDES else None
+    ep = run_expert_episode(_ENVS[task], seed, config=config, record=False)
     return {
         "seed": seed,
         "success": ep.success,
@@ -84,11 +115,14 @@ def bench_experts(
     seed_offset: int = 0,
     tasks: tuple[str, ...] = tuple(SCENES),
     per_seed: Path | None = None,
+    overrides: tuple[str, ...] = (),
 ) -> dict:
     jobs = [(task, seed) for task in tasks for seed in range(seed_offset, seed_offset + scenes)]
     ctx = mp.get_context("spawn")
     t0 = time.perf_counter()
-    with cf.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+    with cf.ProcessPoolExecutor(
+        workers, mp_context=ctx, initializer=_init_worker, initargs=(overrides,)
+    ) as pool:
         episodes = pool.map(_episode, *zip(*jobs, strict=True), chunksize=4)
         results = list(tqdm(episodes, total=len(jobs), desc="expert episodes", unit="ep", file=sys.stderr))
     wall = time.perf_counter() - t0
@@ -176,6 +210,13 @@ def main() -> None:
         f"{HELD_OUT_SEED_OFFSET} = held-out scenes of the same distribution no rule was tuned on",
     )
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument(
+        "--set",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="expert config overrides, dotted as in Hydra's expert group (grouping.turn_enter_rad=0.6)",
+    )
     ap.add_argument("--tasks", nargs="+", default=list(SCENES), choices=list(SCENES), help="skills to run")
     ap.add_argument(
         "--collect-episodes",
@@ -195,12 +236,14 @@ def main() -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     report = {
         "seed_offset": args.seed_offset,
+        "expert_overrides": list(args.set),
         "experts": bench_experts(
             args.scenes,
             args.workers,
             seed_offset=args.seed_offset,
             tasks=tuple(args.tasks),
             per_seed=args.per_seed,
+            overrides=tuple(args.set),
         ),
     }
     if args.collect_episodes > 0 and set(args.tasks) == set(SCENES):

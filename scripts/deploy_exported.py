@@ -8,6 +8,7 @@ counted in the printed JSON. ``main`` drives it in PushEnv, the simulated stand-
 paced at the control rate:
 
     MUJOCO_GL=egl python scripts/deploy_exported.py policy.pt --setting table1/displacement --seed 0 --realtime
+    MUJOCO_GL=egl python scripts/deploy_exported.py cpu_x3.pt     # a shipped policy's export (upp.weights)
 
 It prints JSON: success, ticks, the guard's counts and the controller's per-tick latency
 (mean / p99 / max, ms). An exported ``.pt`` is a program: run only files you trust (its sha256 is
@@ -19,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -31,7 +31,9 @@ from upp.runtime.loading import load_policy_file
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("policy", type=Path, help="a .pt file written by upp-export (or a .ckpt)")
+    parser.add_argument(
+        "policy", help="a .pt file written by upp-export (or a .ckpt), or a shipped name (cpu_x3.pt)"
+    )
     parser.add_argument("--setting", default="table1/displacement", help="scene preset (upp.sim.scenes)")
     parser.add_argument("--seed", type=int, default=0, help="evaluation-stream scene seed")
     parser.add_argument("--realtime", action="store_true", help="pace the loop at the control rate")

@@ -32,6 +32,7 @@ NUMERIC_TESTS = (
     "test_policy_learning.py",
     "test_policy_normalization.py",
     "test_prompt.py",
+    "test_shipped_policies.py",
 )
 
 

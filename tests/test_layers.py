@@ -34,6 +34,7 @@ LAYERS: list[dict[str, tuple[str, ...]]] = [
             "upp.progress",
             "upp.viz",
             "upp.procs",
+            "upp.weights",
         ),
     },
     {  # 1: side by side, each on its own

@@ -13,7 +13,6 @@ import os
 import pickle
 import re
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import torch
@@ -81,12 +80,14 @@ def load_policy(
     weights (``use_ema``) or the raw training weights; normalization statistics come with them.
     Returned in eval mode. The file is read weights-only and its model config may build only upp's
     own modules (:mod:`upp.safe_instantiate`): a crafted checkpoint is refused with a ValueError.
+    ``path`` may also name a shipped policy (:mod:`upp.weights`; an existing path wins).
     """
     from omegaconf import OmegaConf
 
     from upp.safe_instantiate import safe_instantiate
+    from upp.weights import resolve_policy_path
 
-    path = Path(path)
+    path = resolve_policy_path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist")
     ckpt = load_checkpoint_file(path, map_location)
@@ -103,8 +104,11 @@ def load_policy(
     prefix = "ema.module." if use_ema else "policy."
     state = {k[len(prefix) :]: v for k, v in ckpt["state_dict"].items() if k.startswith(prefix)}
     if not state:
-        raise ValueError(
-            f"{str(path)!r} has no weights under {prefix!r} (EMA disabled in training? use_ema=False)"
+        why = (
+            "a shipped checkpoint holds only the EMA weights: use_ema=True"
+            if "upp_shipped" in ckpt
+            else "EMA disabled in training? use_ema=False"
         )
+        raise ValueError(f"{str(path)!r} has no weights under {prefix!r} ({why})")
     policy.load_state_dict(state)
     return policy.eval(), ckpt["upp_config"]

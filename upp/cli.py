@@ -38,6 +38,16 @@ def path_slug(text: str) -> str:
 OmegaConf.register_new_resolver("upp_slug", path_slug, replace=True)
 
 
+def _shipped_listing() -> str:
+    """The shipped policies' names, for ``upp-eval --help`` (``${upp_shipped:}`` in conf/eval.yaml)."""
+    from upp.weights import shipped_names
+
+    return ", ".join(shipped_names()) or "none"
+
+
+OmegaConf.register_new_resolver("upp_shipped", _shipped_listing, replace=True)
+
+
 def _check_config_dir() -> None:
     if not Path(CONFIG_DIR, "train.yaml").is_file():
         raise SystemExit(

@@ -201,13 +201,21 @@ def export_from_config(cfg: Any) -> dict[str, Any]:
     """
     from upp.checkpoint import load_policy
     from upp.fileio import atomic_path, file_sha256
+    from upp.weights import resolve_policy_path, shipped_name_of
 
-    policy, _ = load_policy(cfg.checkpoint, use_ema=cfg.use_ema)
+    checkpoint = resolve_policy_path(cfg.checkpoint)  # a path, or a shipped policy's name
+    policy, _ = load_policy(checkpoint, use_ema=cfg.use_ema)
     if cfg.get("cfg_scale") is not None:
         policy.cfg_scale = float(cfg.cfg_scale)
     if cfg.get("num_inference_steps") is not None:
         policy.num_inference_steps = int(cfg.num_inference_steps)
-    out = Path(cfg.output) if cfg.get("output") else Path(cfg.checkpoint).with_suffix(".pt")
+    shipped = shipped_name_of(checkpoint)
+    if cfg.get("output"):
+        out = Path(cfg.output)
+    elif shipped:  # never write into the installed package: the run dir (or the current one)
+        out = Path(cfg.get("paths", {}).get("output_dir") or ".") / f"{shipped}.pt"
+    else:
+        out = checkpoint.with_suffix(".pt")
     traced_batch = example_batch(policy, batch_size=1, seed=0)
     noise = torch.randn(1, policy.horizon, keys.ACTION_DIM, generator=torch.Generator().manual_seed(0))
     with atomic_path(out) as tmp:

@@ -34,7 +34,8 @@ class TakeoverConfig:
     """Who drives before the expert, and for how long.
 
     Args:
-        checkpoint: a ``.ckpt`` from upp-train or a ``.pt`` from upp-export (None: no takeover).
+        checkpoint: a ``.ckpt`` from upp-train or a ``.pt`` from upp-export, or a shipped policy's
+            name (:mod:`upp.weights`) (None: no takeover).
         min_steps, max_steps: the policy drives ``k ~ U{min_steps..max_steps}`` control steps.
         use_ema: evaluate the checkpoint's EMA weights (as upp-eval does).
     """

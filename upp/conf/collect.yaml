@@ -26,7 +26,7 @@ progress: true
 robot_type: upp_sim_omy
 
 # Policy takeover (DAgger-style recovery demonstrations, upp.collect.takeover): this checkpoint (or
-# exported .pt) drives the first min_steps..max_steps control steps of each episode, then the expert
+# exported .pt, or a shipped policy's name such as cpu_x3) drives the first min_steps..max_steps control steps of each episode, then the expert
 # takes over; only the expert's part is recorded. Collect into its own dataset (name=...), then
 # train with data.extra_roots=[<that dataset>].
 takeover:

@@ -1,6 +1,7 @@
 # Root config of `upp-eval`: a checkpoint (or an exported TorchScript file) on a rollout suite.
 #   upp-eval checkpoint=outputs/runs/train/<run>/checkpoints/last.ckpt eval/suite@suite=table1
 #   upp-eval checkpoint=policy.pt eval/suite@suite=table2 prompt_kind=vlm n_envs=2
+#   upp-eval checkpoint=cpu_x3                   # a shipped policy (upp/weights/cpu_x3/MODEL_CARD.md)
 defaults:
   - _self_
   - paths: default
@@ -10,7 +11,15 @@ defaults:
   - hydra: default
 
 task_name: eval
-# A .ckpt written by upp-train, or a .pt written by upp-export.
+hydra:
+  help:
+    header: |
+      upp-eval: a policy on a rollout suite (JSON + Markdown with Wilson intervals, episode records, videos).
+      checkpoint= takes a .ckpt, an exported .pt, or a shipped policy by name: ${upp_shipped:}
+      (NAME loads its checkpoint, NAME.pt its export; `python -m upp.weights` lists their figures).
+# A .ckpt written by upp-train, or a .pt written by upp-export, or a shipped policy by name:
+# NAME (its checkpoint) or NAME.pt (its export); `python -m upp.weights` lists them (cpu_x3).
+# An existing path wins over a name.
 checkpoint: ???
 # Who clicks the prompt: human (near the visible centroid) or vlm (anywhere on the object).
 prompt_kind: human

@@ -6,8 +6,9 @@ defaults:
   - hydra: default
 
 task_name: export
+# A upp-train .ckpt, or a shipped policy's name (python -m upp.weights lists them).
 checkpoint: ???
-# Default: the checkpoint's path with the suffix .pt
+# Default: the checkpoint's path with the suffix .pt (a shipped name: <name>.pt in the run dir)
 output: null
 use_ema: true
 # Fixed in the exported graph (null: as trained).

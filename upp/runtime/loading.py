@@ -4,7 +4,8 @@
 see :mod:`upp.checkpoint`) or a ``.pt`` written by upp-export (TorchScript: a program, load only
 files you trust) and returns a :class:`LoadedPolicy`: the chunk sampler and the few numbers a
 :class:`~upp.runtime.controller.RecedingHorizonController` needs, plus a description (with the
-file's sha256) for logs and result files.
+file's sha256) for logs and result files. A value that is no existing path may name a shipped
+policy (``cpu_x3``, ``cpu_x3.pt``: :mod:`upp.weights`).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from upp import keys
 from upp.fileio import file_sha256
 from upp.runtime.controller import ChunkFn, RecedingHorizonController
 from upp.runtime.guard import GuardConfig
+from upp.weights import resolve_policy_path, shipped_name_of
 
 
 @dataclasses.dataclass
@@ -76,18 +78,21 @@ def load_policy_file(
     num_inference_steps: int | None = None,
     n_action_steps: int | None = None,
 ) -> LoadedPolicy:
-    """A ``.ckpt`` from upp-train (eager policy) or a ``.pt`` from upp-export (TorchScript).
+    """A ``.ckpt`` from upp-train (eager policy) or a ``.pt`` from upp-export (TorchScript), or a
+    shipped policy's name (``NAME``: its checkpoint, ``NAME.pt``: its export; an existing path wins).
 
     ``cfg_scale``, ``num_inference_steps`` and ``n_action_steps`` (T_exec) override the trained values;
     None keeps them. T_exec is a rollout setting, so it can also be changed for an exported file.
     """
     if n_action_steps is not None and int(n_action_steps) < 1:
         raise ValueError(f"n_action_steps (T_exec) must be >= 1, got {n_action_steps}")
-    path = Path(path)
+    path = resolve_policy_path(path)
     if not path.is_file():
         raise FileNotFoundError(f"policy file {str(path)!r} does not exist")
 
     sha256 = file_sha256(path)  # identifies the file in the eval JSON (check it against the model card)
+    shipped = shipped_name_of(path)
+    source = {"shipped": shipped} if shipped else {}  # the short name it was loaded by
     if path.suffix == ".ckpt":
         from upp.checkpoint import load_policy
 
@@ -102,6 +107,7 @@ def load_policy_file(
             "tasks": run_cfg.get("data", {}).get("tasks", "all"),
             "seed": run_cfg.get("seed"),
             "file_sha256": sha256,
+            **source,
         }
         loaded = LoadedPolicy.from_policy(policy, (shape["image_height"], shape["image_width"]), describe)
         return _with_t_exec(loaded, n_action_steps)
@@ -123,7 +129,7 @@ def load_policy_file(
         n_action_steps=int(meta["n_action_steps"]),
         horizon=int(meta["output"]["shape"][1]),
         image_hw=tuple(int(v) for v in meta["image_shape"]),
-        describe={**meta, "file_sha256": sha256},
+        describe={**meta, "file_sha256": sha256, **source},
         observation_keys=tuple(n for n in names if n not in goal_keys),
         goal_keys=goal_keys,
     )

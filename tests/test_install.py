@@ -1,4 +1,5 @@
-"""A plain (not editable) install works from any directory: the configs ship inside the package."""
+"""A plain (not editable) install works from any directory: the configs and the shipped policies
+ship inside the package."""
 
 from __future__ import annotations
 
@@ -24,6 +25,8 @@ def test_a_non_editable_install_runs_the_entry_points_from_another_directory(tmp
     res = subprocess.run([*pip, "--target", str(site), str(source)], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     assert (site / "upp" / "conf" / "train.yaml").is_file()
+    for file in ("policy.ckpt", "policy.pt", "golden.json", "MODEL_CARD.md"):  # the shipped policies
+        assert (site / "upp" / "weights" / "cpu_x3" / file).is_file(), file
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     env = {k: v for k, v in os.environ.items() if k != "UPP_CONFIG_DIR"}
@@ -43,7 +46,9 @@ def test_a_non_editable_install_runs_the_entry_points_from_another_directory(tmp
 
     job = run("upp-train", "--cfg", "job")
     assert "task_name: train" in job and "_target_: upp.policy.Policy" in job
-    assert "Configuration groups" in run("upp-eval", "--help")
+    help_text = run("upp-eval", "--help")
+    assert "Configuration groups" in help_text and "shipped policy by name: cpu_x3" in help_text
+    assert "cpu_x3: " in run("upp-weights")
     where = subprocess.run(
         [sys.executable, "-c", "import upp.cli; print(upp.cli.CONFIG_DIR)"],
         cwd=elsewhere,

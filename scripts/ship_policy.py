@@ -502,8 +502,9 @@ def main(argv: list[str] | None = None) -> int:
             size = f.stat().st_size
             if size > MAX_FILE_BYTES:
                 raise SystemExit(
-                    f"ship_policy: {f.name} is {size / 1e6:.1f} MB, over the {MAX_FILE_BYTES / 1e6:.0f} MB a "
-                    "shipped file may have (they live in git): ship a smaller model"
+                    f"ship_policy: {f.name} is {size:,} bytes ({size / 1e6:.1f} MB), over the "
+                    f"{MAX_FILE_BYTES:,} bytes ({MAX_FILE_BYTES / 1e6:g} MB) a shipped file may have (they "
+                    "live in git): ship a smaller model; nothing was written to the shipped folder"
                 )
             files[f.name] = {"bytes": size, "sha256": file_sha256(f)}
         chunk = first_chunk_record(policy, export_file)

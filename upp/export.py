@@ -114,11 +114,14 @@ def load_exported(
 
     An exported ``.pt`` is a program: ``torch.jit.load`` runs the code stored in it, which cannot be
     sandboxed. Load only files you trust, and check their sha256 (``file_sha256`` in the eval JSON
-    and upp-export's output) against the one published with the model.
+    and upp-export's output) against the one published with the model. ``path`` may also name a
+    shipped policy's export (``cpu_x3.pt``, :mod:`upp.weights`; an existing path wins).
     """
+    from upp.weights import resolve_policy_path
+
     files = {META_FILE: ""}
     with _quiet_jit():
-        module = torch.jit.load(str(path), map_location=device, _extra_files=files)
+        module = torch.jit.load(str(resolve_policy_path(path)), map_location=device, _extra_files=files)
     return module, json.loads(files[META_FILE] or "{}")
 
 

@@ -2,9 +2,10 @@
 # The embedded default job, on CPU: collect a small demonstration dataset with the scripted
 # experts, train the `cpu` preset on it, evaluate it on the Table I suite, evaluate the shipped
 # policy cpu_x3 (upp/weights/cpu_x3/MODEL_CARD.md) on the same episodes and print both side by side.
-# ~25-40 min on 2 CPU cores, depending on the CPU (measured runs: docs/results.md, Timing); the
-# shipped policy's evaluation adds ~4-5.5 min of it (150 episodes). Outputs go to outputs/quickstart/.
-# UPP_QUICKSTART_SHIPPED=0 skips the shipped policy; UPP_QUICKSTART_SHIPPED_EPISODES=20 shortens it.
+# ~20-35 min on 2 CPU cores, depending on the CPU (measured runs: docs/results.md, Timing); the
+# shipped policy's evaluation (the first 20 of the episodes per task) adds ~1.5 min. Outputs go to
+# outputs/quickstart/.
+# UPP_QUICKSTART_SHIPPED=0 skips the shipped policy; UPP_QUICKSTART_SHIPPED_EPISODES (default 20 per task, ~1.5 min) sets its episodes.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 BIN=${UPP_BIN:-.venv/bin}
@@ -13,7 +14,7 @@ OUT=outputs/quickstart
 STEPS=${UPP_QUICKSTART_STEPS:-6000}
 EPISODES=${UPP_QUICKSTART_EPISODES:-50}
 SHIPPED=${UPP_QUICKSTART_SHIPPED:-cpu_x3}
-SHIPPED_EPISODES=${UPP_QUICKSTART_SHIPPED_EPISODES:-$EPISODES}
+SHIPPED_EPISODES=${UPP_QUICKSTART_SHIPPED_EPISODES:-20}
 start=$(date +%s)
 
 echo "== 1/4 collect: 80 displacement, 80 grouping, 60 singulation expert demonstrations"

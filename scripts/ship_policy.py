@@ -75,18 +75,13 @@ def first_chunk_record(policy: Any, exported_file: Path) -> dict[str, Any]:
     or by the sha256 of their bytes (images, rebuilt from the recipe); checked against the export."""
     import hashlib
 
-    from upp.export import example_batch, exported_chunk_fn, load_exported
+    from upp.export import check_parity, example_batch, load_exported
 
     batch = example_batch(policy, batch_size=1, seed=0)
     noise = torch.randn(1, policy.horizon, 7, generator=torch.Generator().manual_seed(0))
     with torch.no_grad():
         chunk = policy.predict_chunk(batch, noise)
-        module, meta = load_exported(exported_file)
-        exported = exported_chunk_fn(module, meta)(batch, noise)
-    err = float((chunk - exported).abs().max())
-    scale = float(chunk.abs().max())
-    if not err <= 1e-4 * scale:
-        raise SystemExit(f"ship_policy: the export's first chunk differs from the checkpoint's by {err:.3g}")
+    err = check_parity(policy, load_exported(exported_file)[0], batch, noise, rtol=1e-4)
     inputs = {}
     for k, v in batch.items():
         if v.is_floating_point() or v.numel() <= 4096:
@@ -281,7 +276,8 @@ def cpu_description() -> str:
 
     text = Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").is_file() else ""
     model = re.search(r"^model name\s*:\s*(.+)$", text, re.M)
-    flags = set((re.search(r"^flags\s*:\s*(.+)$", text, re.M) or re.search("(.*)", "")).group(1).split())
+    flag_line = re.search(r"^flags\s*:\s*(.+)$", text, re.M)
+    flags = set(flag_line.group(1).split()) if flag_line else set()
     widest = next((f for f in ("amx_tile", "avx512f", "avx2") if f in flags), None)
     native = {"amx_tile": "AMX/AVX-512", "avx512f": "AVX-512", "avx2": "AVX2: native is the avx2 path"}
     name = model.group(1).strip() if model else platform.processor() or platform.machine()
@@ -473,6 +469,12 @@ def main(argv: list[str] | None = None) -> int:
             f"not the checkpoint's {source_sha}",
             file=sys.stderr,
         )
+    from upp.sim.env import ENV_VERSION
+
+    if evaluation["env_version"] != ENV_VERSION:  # before the costly checks below
+        raise SystemExit(
+            f"ship_policy: the evaluation ran env version {evaluation['env_version']}, this code is {ENV_VERSION}"
+        )
     run_dir = args.run_dir or (source.parent.parent if source.parent.name == "checkpoints" else None)
     command = args.command or training_command(run_dir)
     if command is None:
@@ -517,12 +519,6 @@ def main(argv: list[str] | None = None) -> int:
         if not chosen:
             raise SystemExit("ship_policy: no candidate episode kept its outcome on every kernel path")
 
-        from upp.sim.env import ENV_VERSION
-
-        if evaluation["env_version"] != ENV_VERSION:
-            raise SystemExit(
-                f"ship_policy: the evaluation ran env version {evaluation['env_version']}, this code is {ENV_VERSION}"
-            )
         cfg = run_cfg
         shape = cfg["shape"]
         ship_command = " ".join(
@@ -535,7 +531,7 @@ def main(argv: list[str] | None = None) -> int:
             "name": args.name,
             "summary": args.summary or f"{cfg.get('task_name')} preset, {slim['global_step']} steps",
             "files": files,
-            "policy": {k: v for k, v in policy.describe().items()},
+            "policy": dict(policy.describe()),
             "observation_keys": list(policy.observation_keys),
             "goal_keys": list(policy.goal_keys),
             "export": {"parity_max_abs_err": exported["parity_max_abs_err"], "inputs": exported["inputs"]},

@@ -12,6 +12,7 @@ import torch
 
 from tests.conftest import REPO_ROOT
 from upp import weights
+from upp.sim.env import ENV_VERSION
 
 
 def _script():
@@ -45,7 +46,15 @@ def test_a_file_over_the_limit_is_refused_and_nothing_is_shipped(
     summary = {"successes": 1, "episodes": 2, "mean_length": 10.0}
     eval_json = tmp_path / "eval_smoke.json"
     eval_json.write_text(
-        json.dumps({"suite": "smoke", "complete": True, "summary": {"displacement": summary}, "episodes": []})
+        json.dumps(
+            {
+                "suite": "smoke",
+                "complete": True,
+                "env_version": ENV_VERSION,
+                "summary": {"displacement": summary},
+                "episodes": [],
+            }
+        )
     )
     monkeypatch.setattr(weights, "MAX_FILE_BYTES", 1000)
     dest = tmp_path / "weights"

@@ -40,36 +40,26 @@ SCENES = {
 }
 
 _ENVS: dict = {}
-_OVERRIDES: tuple[str, ...] = ()
+_CONFIG = None
+"""The worker's expert config (None: the defaults), made once per worker from ``--set``."""
 
 
 def expert_config(overrides: tuple[str, ...]):
-    """``ExpertConfig`` with dotted ``key=value`` overrides (``grouping.turn_enter_rad=0.6``)."""
-    import dataclasses
+    """``ExpertConfig`` from the ``expert`` Hydra group with ``overrides`` (``grouping.turn_enter_rad=0.6``
+    is ``expert.grouping.turn_enter_rad=0.6`` there): Hydra's typed schema and the config's own checks."""
+    from hydra import compose, initialize_config_dir
+    from hydra.utils import instantiate
 
-    from upp.sim.experts import ExpertConfig
+    from upp.cli import CONFIG_DIR
 
-    def replace(obj, path: list[str], value: str):
-        field = path[0]
-        if not hasattr(obj, field):
-            raise ValueError(f"--set {'.'.join(path)}: {type(obj).__name__} has no field {field!r}")
-        current = getattr(obj, field)
-        if len(path) > 1:
-            return dataclasses.replace(obj, **{field: replace(current, path[1:], value)})
-        return dataclasses.replace(obj, **{field: type(current)(value)})
-
-    cfg = ExpertConfig()
-    for item in overrides:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ValueError(f"--set expects key=value, got {item!r}")
-        cfg = replace(cfg, key.split("."), value)
-    return cfg
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        cfg = compose("collect", overrides=[f"expert.{o}" for o in overrides])
+    return instantiate(cfg.expert)
 
 
 def _init_worker(overrides: tuple[str, ...]) -> None:
-    global _OVERRIDES
-    _OVERRIDES = overrides
+    global _CONFIG
+    _CONFIG = expert_config(overrides) if overrides else None
 
 
 HELD_OUT_SEED_OFFSET = 10_000
@@ -84,8 +74,7 @@ def _episode(task: str, seed: int) -> dict:
 
     if task not in _ENVS:
         _ENVS[task] = PushEnv(EnvConfig(scene=SCENES[task]))
-    config = expert_config(_OVERRIDES) if _OVERRIDES else None
-    ep = run_expert_episode(_ENVS[task], seed, config=config, record=False)
+    ep = run_expert_episode(_ENVS[task], seed, config=_CONFIG, record=False)
     return {
         "seed": seed,
         "success": ep.success,

@@ -16,6 +16,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from upp.checkpoint import AtomicCheckpointIO
+from upp.data.plan import Needs
 from upp.lit import PolicyModule
 
 log = logging.getLogger(__name__)
@@ -40,6 +41,8 @@ def build_module(cfg: DictConfig, datamodule: L.LightningDataModule | None = Non
     """Policy from ``cfg.model`` (normalized with the data's statistics) wrapped in a PolicyModule."""
     policy = instantiate(cfg.model)
     if datamodule is not None:
+        if hasattr(datamodule, "require"):  # a dataset on disk: read what this policy needs
+            datamodule.require(Needs.of_policy(policy))
         datamodule.setup("fit")
         policy.set_normalization(datamodule.stats)
     scheduler = cfg.optim.get("scheduler")

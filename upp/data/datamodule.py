@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,19 +28,22 @@ from torch.utils.data import ConcatDataset, DataLoader, Dataset
 from upp import keys
 from upp.data.cache import FrameCache
 from upp.data.checks import check_data_args
+from upp.data.feature_map import FeatureMap, as_feature_map
+from upp.data.plan import Needs, ReadPlan, plan_reading
 from upp.data.reader import LeRobotReader
+from upp.data.resample import Timeline, control_timeline, interpolate
 from upp.data.sampler import EpochShuffleSampler, ResumableDataLoader, loader_generator
 from upp.data.synthetic import resolve_tasks
 from upp.data.windows import (
-    LOW_DIM_KEYS,
     EpisodeTable,
     WindowDataset,
+    build_episode_table,
     collate_batch,
-    episode_table,
     pooled_normalization_stats,
-    select_episodes,
+    prompt_image_size,
     split_episodes,
 )
+from upp.prompt import TASKS
 
 log = logging.getLogger(__name__)
 
@@ -61,12 +64,25 @@ class _Source:
     frames: dict[str, FrameCache]
     train: np.ndarray
     val: np.ndarray
+    timeline: Timeline
+
+
+_INTERPOLATION = {keys.STATE: "pose", keys.ACTION: "pose", keys.ENV_STATE: "objects"}
 
 
 def _windows(sources: list[_Source], split: str, n_obs_steps: int, horizon: int) -> Dataset | None:
     """The ``split`` ("train" / "val") windows of every source, concatenated (None: no episode)."""
     sets = [
-        WindowDataset(s.columns, s.frames, s.table, getattr(s, split), n_obs_steps, horizon)
+        WindowDataset(
+            s.columns,
+            s.frames,
+            s.table,
+            getattr(s, split),
+            n_obs_steps,
+            horizon,
+            frame_rows=None if s.timeline.identity else s.timeline.image_rows,
+            goal_rows=None if s.timeline.identity else s.timeline.source_last_rows,
+        )
         for s in sources
         if len(getattr(s, split))
     ]
@@ -88,6 +104,13 @@ class PushDataModule(L.LightningDataModule):
         seed: split seed and shuffling seed.
         cache_root: where frame caches live (one sub-folder per dataset).
         extra_roots: more dataset folders trained on together with ``root`` (same split rules).
+        features: the dataset feature map (``conf/data/features``, :mod:`upp.data.feature_map`):
+            which dataset keys hold upp's inputs, task-string rules, resampling.
+
+    What a policy reads (:class:`~upp.data.plan.Needs`, set with :meth:`require` before
+    ``setup``; ``upp.train`` does) decides which inputs must be there: without it the module reads
+    whatever is mapped and present. A dataset at another frame rate is read on the 10 Hz control
+    timeline (``upp.data.resample``).
     """
 
     def __init__(
@@ -104,6 +127,7 @@ class PushDataModule(L.LightningDataModule):
         seed: int = 0,
         cache_root: str | Path = "outputs/cache",
         extra_roots: Sequence[str | Path] = (),
+        features: FeatureMap | Mapping | None = None,
     ) -> None:
         super().__init__()
         check_data_args(
@@ -119,6 +143,9 @@ class PushDataModule(L.LightningDataModule):
         )
         self.root = Path(root)
         self.tasks = resolve_tasks(tasks)
+        self.all_tasks = tasks == "all"
+        self.features = as_feature_map(features)
+        self.needs: Needs | None = None
         self.val_fraction = float(val_fraction)
         self.batch_size, self.num_workers, self.seed = batch_size, num_workers, seed
         self.n_obs_steps, self.horizon = n_obs_steps, horizon
@@ -135,6 +162,13 @@ class PushDataModule(L.LightningDataModule):
         self.train_set: Dataset | None = None
         self.val_set: Dataset | None = None
         self._stats: dict[str, dict[str, torch.Tensor]] | None = None
+
+    def require(self, needs: Needs) -> None:
+        """Declare what the policy reads (before ``setup``): inputs it needs must be in the dataset,
+        inputs it does not need (a prompt, object poses, a camera) are not read."""
+        if self.train_set is not None:
+            raise RuntimeError("PushDataModule.require must come before setup()")
+        self.needs = needs
 
     def setup(self, stage: str | None = None) -> None:
         if self.train_set is not None:
@@ -154,28 +188,81 @@ class PushDataModule(L.LightningDataModule):
             len(self.val_set) if self.val_set is not None else 0,
         )
 
+    def plan(self, reader: LeRobotReader) -> ReadPlan:
+        """How ``reader``'s dataset is read for this module (and its policy, see :meth:`require`)."""
+        return plan_reading(reader, self.features, self.needs)
+
     def _load(self, root: Path, need_val: bool = True) -> _Source:
-        """Validate ``root``, keep the requested skills, split by episode, cache its frames.
+        """Validate ``root``, check it against the feature map and the policy's needs, put it on the
+        control timeline, keep the requested skills, split by episode, cache its frames.
         ``need_val``: refuse a ``val_fraction`` that leaves this dataset no validation episode."""
         reader = LeRobotReader(root)
         reader.validate()
-        columns = reader.read_columns([*LOW_DIM_KEYS, keys.PROMPT])
-        table = episode_table(reader, columns[keys.PROMPT], self.image_hw)
-        chosen = select_episodes(table, self.tasks)
+        plan = self.plan(reader)
+        plan.raise_if_unfit()
+        log.info("%s through the feature map (%s):\n%s", root, self.features.describe(), plan.report())
+        for note in plan.notes:
+            if "IGNORED" in note:
+                log.warning("%s: %s", root, note)
+        timeline, columns, prompts = self._read_columns(reader, plan)
+        table = build_episode_table(
+            root,
+            timeline.starts,
+            timeline.lengths,
+            plan.skills,
+            prompts,
+            prompt_image_size(reader, plan.prompt, plan.cameras.get(keys.IMAGE_TABLE, keys.IMAGE_TABLE))
+            if prompts is not None
+            else None,
+            self.image_hw,
+            raw_tasks=reader.episode_tasks(),
+        )
+        keep_unmapped = self.all_tasks and table.goals is None
+        chosen = np.array(
+            [e for e, t in enumerate(table.tasks) if t in self.tasks or (keep_unmapped and t not in TASKS)],
+            dtype=np.int64,
+        )
         if len(chosen) == 0:
             raise ValueError(
                 f"{root} has no episodes of tasks {list(self.tasks)}; it has {reader.task_counts()}"
+                " (map free-text tasks to skills with data.features.tasks)"
             )
-        train, val = split_episodes(chosen, table.tasks, self.val_fraction, self.seed)
+        train, val = split_episodes(chosen, table.tasks, self.val_fraction, self.seed, at_least_one=need_val)
         if need_val and self.val_fraction > 0 and len(val) == 0:
             raise ValueError(
-                f"val_fraction={self.val_fraction} leaves no validation episode out of {len(chosen)} in {root}"
+                f"data.val_fraction={self.val_fraction} leaves no validation episode out of {len(chosen)} "
+                f"in {root}: set data.val_fraction=0 to train without validation"
             )
         cache_dir = default_cache_dir(root, self.cache_root)
         frames = {
-            cam: FrameCache.build_or_load(reader, cam, *self.image_hw, cache_dir) for cam in keys.CAMERAS
+            cam: FrameCache.build_or_load(reader, src, *self.image_hw, cache_dir)
+            for cam, src in plan.cameras.items()
         }
-        return _Source(root, columns, table, frames, train, val)
+        return _Source(root, columns, table, frames, train, val, timeline)
+
+    @staticmethod
+    def _read_columns(
+        reader: LeRobotReader, plan: ReadPlan
+    ) -> tuple[Timeline, dict[str, np.ndarray], np.ndarray | None]:
+        """The control timeline, the low-dim columns on it (upp keys) and each episode's prompt."""
+        wanted = [*plan.lowdim.values(), *([plan.prompt] if plan.prompt else [])]
+        raw = reader.read_columns(list(dict.fromkeys(wanted)))
+        starts = reader.episodes["dataset_from_index"].to_numpy().astype(np.int64)
+        lengths = reader.episodes["length"].to_numpy().astype(np.int64)
+        timeline = control_timeline(starts, lengths, reader.fps, plan.control_fps)
+        if timeline.identity:
+            columns = {upp: raw[src] for upp, src in plan.lowdim.items()}
+        else:
+            columns = {
+                upp: interpolate(
+                    raw[src],
+                    timeline.action_pos if upp == keys.ACTION else timeline.obs_pos,
+                    _INTERPOLATION[upp],
+                )
+                for upp, src in plan.lowdim.items()
+            }
+        prompts = raw[plan.prompt][starts] if plan.prompt else None
+        return timeline, columns, prompts
 
     @property
     def stats(self) -> dict[str, dict[str, torch.Tensor]]:

@@ -1,6 +1,12 @@
 # A LeRobot v3.0 dataset on disk (written by `upp-collect` or by LeRobot's own recording tools).
 # Frames are decoded once into a memory-mapped cache at the training resolution (under cache_root).
 # Single-task baselines: data.tasks=displacement (or a list: data.tasks=[grouping,singulation]).
+defaults:
+  # Which dataset keys feed upp's inputs (conf/data/features: upp = upp's own layout, omy = the
+  # authors' OM-Y recordings); check a dataset against a preset with `upp-data check PATH --for experiment=...`.
+  - features: upp
+  - _self_
+
 _target_: upp.data.datamodule.PushDataModule
 root: ${paths.data_dir}/push
 # More datasets trained on together with root (same features), e.g. policy-takeover recovery

@@ -2,6 +2,9 @@
 
     upp-data check PATH [--decode]                  validate; print episodes, frames, fps, features, skills
     upp-data show PATH --episode K --out FILE       an mp4 (table | wrist, prompt drawn) or a PNG contact sheet
+    upp-data annotate PATH --frames DIR | --out NEW [--prompts DIR] [--prompt K TASK X1 Y1 X2 Y2]
+                                                    add prompts to recorded episodes (upp.data.annotate)
+    upp-data check PATH --for OVERRIDES             can it train that upp-train preset? (upp.data_cli)
 
 Exit status 0 when the dataset is valid, 1 with a message naming the file and the problem otherwise.
 """
@@ -10,13 +13,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from upp import keys
+from upp.data.annotate import add_annotate_parser, run_annotate
 from upp.data.reader import DatasetError, LeRobotReader
 from upp.data.windows import prompt_image_size
 from upp.prompt import TASKS, Prompt
@@ -120,32 +124,57 @@ def show(root: Path, episode: int, out: Path) -> Path:
     raise ValueError(f"--out must end in .mp4 or .png, got {out.name!r}")
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def build_parser(
+    extend_check: Callable[[argparse.ArgumentParser], None] | None = None,
+) -> argparse.ArgumentParser:
+    """The ``upp-data`` parser; ``extend_check`` adds options to ``check`` (``upp.data_cli``'s ``--for``)."""
     parser = argparse.ArgumentParser(prog="upp-data", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     check = sub.add_parser("check", help="validate a dataset and print its summary")
     check.add_argument("path", type=Path)
     check.add_argument("--decode", action="store_true", help="also decode every video frame (slow)")
+    if extend_check is not None:
+        extend_check(check)
     sh = sub.add_parser("show", help="write one episode as an mp4 or a PNG contact sheet")
     sh.add_argument("path", type=Path)
     sh.add_argument("--episode", type=int, required=True)
     sh.add_argument("--out", type=Path, required=True, help="FILE.mp4 or FILE.png")
-    args = parser.parse_args(argv)
+    add_annotate_parser(sub)
+    return parser
+
+
+def check(path: Path, decode: bool) -> LeRobotReader:
+    """Validate the dataset at ``path`` and print its summary (:class:`DatasetError` if invalid)."""
+    reader = LeRobotReader(path)
+    reader.validate(decode=decode)
+    print(summary(reader))
+    stored = [k for k, ft in reader.features.items() if ft["dtype"] == "image"]
+    done = ""
+    if decode:
+        done = " (all video frames decoded" + (
+            f"; {stored} are images inside the parquet, not decoded)" if stored else ")"
+        )
+    print("OK: every data and video file matches the metadata" + done)
+    return reader
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run a parsed ``upp-data`` command; exit status 0, or 1 with the problem on stderr."""
     try:
         if args.command == "check":
-            reader = LeRobotReader(args.path)
-            reader.validate(decode=args.decode)
-            print(summary(reader))
-            print(
-                "OK: every data and video file matches the metadata"
-                + (" (all frames decoded)" if args.decode else "")
-            )
+            check(args.path, args.decode)
+        elif args.command == "annotate":
+            return run_annotate(args)
         else:
             print(show(args.path, args.episode, args.out))
     except (DatasetError, ValueError, KeyError) as e:
         print(f"upp-data {args.command}: error: {e}", file=sys.stderr)
         return 1
     return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return run(build_parser().parse_args(argv))
 
 
 if __name__ == "__main__":

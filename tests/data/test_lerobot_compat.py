@@ -69,3 +69,19 @@ def test_lerobot_loads_a_resumed_upp_dataset(tmp_path):
         writer.add_episode(make_episode(1, 6))
     ds = lerobot_dataset.LeRobotDataset("upp/resumed", root=root)
     np.testing.assert_array_equal(ds[7][keys.STATE].numpy(), make_episode(1, 6).data[keys.STATE][2])
+
+
+def test_lerobot_loads_an_annotated_dataset(tmp_path):
+    """``upp-data annotate``'s output (prompts added to a recording without them) opens in LeRobot."""
+    from tests.data import foreign
+    from upp.data.annotate import annotate
+    from upp.prompt import Prompt
+
+    src = foreign.drop_feature(foreign.copy_fixture(tmp_path / "src"), keys.PROMPT)
+    prompts = {e: Prompt("grouping", (10.0 + e, 20.0), (30.0, 40.0), (64, 48)) for e in range(4)}
+    dst = annotate(src, tmp_path / "annotated", prompts)
+    ds = lerobot_dataset.LeRobotDataset("upp/annotated", root=dst)
+    assert ds.num_episodes == 4 and len(ds) == LeRobotReader(src).num_frames
+    last = ds[len(ds) - 1]
+    assert last["task"] == "grouping"
+    np.testing.assert_array_equal(last[keys.PROMPT].numpy(), [13.0, 20.0, 30.0, 40.0])

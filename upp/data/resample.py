@@ -9,8 +9,8 @@ rate:
   episode, whose last frame is at ``(L - 1) / fps``);
 - images: the source frame nearest ``t_k`` (no blending of pixels);
 - observed poses (state, object poses) at ``t_k``, interpolated between the two source frames
-  around it (:func:`interpolate`): positions linearly, quaternions by sign-aligned normalized
-  linear interpolation, object angles along the shorter arc, presence flags from the nearer frame;
+  around it (:func:`interpolate`): positions linearly, quaternions by spherical interpolation on the
+  shorter arc, object angles along the shorter arc, presence flags from the nearer frame;
 - actions: ``a_k`` is the pose commanded after observing ``o_k`` that the arm reaches at the next
   control step. At ``fps`` the recorded command at ``t`` targets ``t + 1 / fps``, so ``a_k`` is the
   recorded command at ``t_k + 1 / 10 - 1 / fps`` (interpolated; the episode's last command past the
@@ -97,10 +97,28 @@ def _around(values: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return lo, hi, w
 
 
+def _slerp(qa: np.ndarray, qb: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Unit quaternions (N, 4) a fraction ``w`` (N,) of the way from ``qa`` to ``qb``, on the
+    shorter arc (spherical; linear then normalized where the two nearly coincide)."""
+    qa = qa / np.linalg.norm(qa, axis=1, keepdims=True)
+    qb = qb / np.linalg.norm(qb, axis=1, keepdims=True)
+    dot = np.sum(qa * qb, axis=1, keepdims=True)
+    qb = np.where(dot < 0, -qb, qb)  # q and -q are the same rotation
+    dot = np.clip(np.abs(dot), 0.0, 1.0)
+    angle = np.arccos(dot)  # (N, 1)
+    wc = w[:, None]
+    near = angle < 1e-6
+    sin = np.where(near, 1.0, np.sin(angle))
+    ka = np.where(near, 1 - wc, np.sin((1 - wc) * angle) / sin)
+    kb = np.where(near, wc, np.sin(wc * angle) / sin)
+    q = ka * qa + kb * qb
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
 def interpolate(values: np.ndarray, pos: np.ndarray, kind: str) -> np.ndarray:
     """``values`` (N_src, D) at fractional rows ``pos`` (N,) -> (N, D) float32.
 
-    ``kind``: ``"pose"`` (7-D EE pose: xyz linear, quaternion nlerp), ``"objects"``
+    ``kind``: ``"pose"`` (7-D EE pose: xyz linear, quaternion slerp), ``"objects"``
     (``keys.ENV_STATE`` layout: x, y linear, theta on the shorter arc, present from the nearer
     frame) or ``"linear"``. Rows at whole positions are returned exactly."""
     values = np.asarray(values, np.float64)
@@ -113,10 +131,7 @@ def interpolate(values: np.ndarray, pos: np.ndarray, kind: str) -> np.ndarray:
         if values.shape[1] != keys.STATE_DIM:
             raise ValueError(f"pose interpolation needs {keys.STATE_DIM}-D poses, got {values.shape[1]}")
         out = a + wc * (b - a)
-        qa, qb = a[:, 3:], b[:, 3:]
-        qb = np.where(np.sum(qa * qb, axis=1, keepdims=True) < 0, -qb, qb)  # same hemisphere
-        q = qa + wc * (qb - qa)
-        out[:, 3:] = q / np.linalg.norm(q, axis=1, keepdims=True)
+        out[:, 3:] = _slerp(a[:, 3:], b[:, 3:], w)
     elif kind == "objects":
         if values.shape[1] % keys.OBJECT_FEATURES:
             raise ValueError(

@@ -198,6 +198,22 @@ def images_in_parquet(root: Path) -> Path:
     return root
 
 
+def corrupt_image(root: Path, key: str, episode: int, frame: int) -> Path:
+    """Replace one stored image's bytes by bytes that are no image; returns the file (relative)."""
+    for path in _data_files(root):
+        table = pq.read_table(path)
+        hit = (table.column("episode_index").to_numpy() == episode) & (
+            table.column("frame_index").to_numpy() == frame
+        )
+        if hit.any():
+            cells = table.column(key).to_pylist()
+            cells[int(np.flatnonzero(hit)[0])] = {"bytes": b"not a png", "path": None}
+            col = pa.array(cells, table.schema.field(key).type)
+            pq.write_table(table.set_column(table.column_names.index(key), key, col), path)
+            return path.relative_to(root)
+    raise ValueError(f"{root} has no frame {frame} of episode {episode}")
+
+
 HW = (48, 64)
 
 

@@ -17,7 +17,7 @@ def test_check_prints_the_summary(dataset, capsys):
     assert "episodes  6" in out and "frames    50 (5.0 s at 10 fps)" in out
     assert "displacement: 2, grouping: 2, singulation: 2" in out
     assert "observation.images.table         video    [48, 64, 3]  av1 yuv420p" in out
-    assert out.strip().endswith("(all video frames decoded)")
+    assert out.strip().endswith("(all frames decoded)")
 
 
 def test_check_fails_with_the_file_and_the_problem(dataset, capsys):

@@ -178,14 +178,26 @@ def test_joint_space_state_is_refused_naming_the_feature_and_the_conversion(tmp_
     assert "observation.state" in refused_before_training(tmp_path, root, monkeypatch).problem
 
 
-def test_images_in_the_parquet_are_refused_by_check_and_before_training(tmp_path, capsys, monkeypatch):
+def test_images_in_the_parquet_decode_check_and_train(tmp_path, capsys):
     root = foreign.images_in_parquet(foreign.copy_fixture(tmp_path / "img"))
-    assert data_main(["check", str(root), "--decode"]) == 0  # a valid LeRobot dataset ...
+    assert data_main(["check", str(root), "--decode"]) == 0
     out = capsys.readouterr().out
-    assert "are images inside the parquet, not decoded" in out and "all frames decoded" not in out
-    status, out = check_for(root, capsys=capsys)  # ... that upp cannot train on
-    assert status == 1 and "'observation.images.table' is stored as images inside the parquet" in out
-    assert "dtype 'image'" in refused_before_training(tmp_path, root, monkeypatch).problem
+    assert out.strip().endswith("(all frames decoded, 2 camera(s) as images in the parquet)")
+    reader = LeRobotReader(root)
+    grey = [float(f.mean()) for f in reader.episode_frames(keys.IMAGE_TABLE, 3)]
+    np.testing.assert_allclose(grey, 20 * np.arange(7) + 15, atol=2.0)  # the fixture's frames
+    status, out = check_for(root, capsys=capsys)
+    assert status == 0 and "camera table  observation.images.table 64x48 (images inside the parquet)" in out
+    trains(tmp_path, root)
+
+
+def test_an_undecodable_image_in_the_parquet_is_refused_naming_the_frame(tmp_path, capsys, monkeypatch):
+    root = foreign.images_in_parquet(foreign.copy_fixture(tmp_path / "img"))
+    relpath = foreign.corrupt_image(root, keys.IMAGE_WRIST, episode=1, frame=2)
+    assert data_main(["check", str(root), "--decode"]) == 1
+    err = capsys.readouterr().err
+    assert f"{relpath}: episode 1 frame 2: observation.images.wrist holds no decodable image bytes" in err
+    assert "episode 1 frame 2" in refused_before_training(tmp_path, root, monkeypatch).problem
 
 
 def test_object_presets_refuse_env_state_of_another_width(tmp_path, capsys):

@@ -43,8 +43,8 @@ PROMPT_NAMES = ["u1x_px", "u1y_px", "u2x_px", "u2y_px"]
 
 def _table_key(reader: LeRobotReader, key: str | None) -> str:
     key = key or keys.IMAGE_TABLE
-    if key not in reader.video_keys:
-        raise ValueError(f"--table {key!r} is not a video camera of {reader.root}; have {reader.video_keys}")
+    if key not in reader.camera_keys:
+        raise ValueError(f"--table {key!r} is not a camera of {reader.root}; have {reader.camera_keys}")
     return key
 
 

@@ -63,8 +63,8 @@ class FrameCache:
     ) -> FrameCache:
         """The cache of camera ``key`` of ``reader``'s dataset at ``height`` x ``width``, decoding
         the videos if no up-to-date cache exists."""
-        if key not in reader.video_keys:
-            raise KeyError(f"{key!r} is not a video feature of {reader.root}; have {reader.video_keys}")
+        if key not in reader.camera_keys:
+            raise KeyError(f"{key!r} is not a camera of {reader.root}; have {reader.camera_keys}")
         if height <= 0 or width <= 0:
             raise ValueError(f"cache resolution must be positive, got {height}x{width}")
         cache_dir = Path(cache_dir)

@@ -68,7 +68,7 @@ def _annotated_frames(reader: LeRobotReader, episode: int) -> list[np.ndarray]:
     from upp.viz import draw_prompt
 
     prompt = _episode_prompt(reader, episode)
-    cams = [c for c in keys.CAMERAS if c in reader.video_keys] or reader.video_keys[:1]
+    cams = [c for c in keys.CAMERAS if c in reader.camera_keys] or reader.camera_keys[:1]
     if not cams:
         raise DatasetError(reader.root, "has no camera to show")
     streams = [list(reader.episode_frames(c, episode)) for c in cams]
@@ -148,13 +148,11 @@ def check(path: Path, decode: bool) -> LeRobotReader:
     reader = LeRobotReader(path)
     reader.validate(decode=decode)
     print(summary(reader))
-    stored = [k for k, ft in reader.features.items() if ft["dtype"] == "image"]
-    done = ""
-    if decode:
-        done = " (all video frames decoded" + (
-            f"; {stored} are images inside the parquet, not decoded)" if stored else ")"
-        )
-    print("OK: every data and video file matches the metadata" + done)
+    stored = f", {len(reader.image_keys)} camera(s) as images in the parquet" if reader.image_keys else ""
+    print(
+        "OK: every data and video file matches the metadata"
+        + (f" (all frames decoded{stored})" if decode else "")
+    )
     return reader
 
 

@@ -118,19 +118,13 @@ def _check_cameras(reader: LeRobotReader, fmap: FeatureMap, needs: Needs | None,
                 f"set data.features.cameras.{role}=<one of them> (or data/features=<preset>)"
             )
             continue
-        if ft["dtype"] == "image":
-            plan.problems.append(
-                f"camera {src!r} is stored as images inside the parquet (dtype 'image', LeRobot's "
-                "use_videos=False); upp trains on video cameras: re-record with videos, or re-encode "
-                "that feature to mp4 (a LeRobot v3 video feature)"
-            )
-            continue
         shape = list(ft["shape"])
         if len(shape) != 3 or shape[2] != 3:
             plan.problems.append(f"camera {src!r} has shape {shape}; upp reads (H, W, 3) colour images")
             continue
         plan.cameras[upp_key] = src
-        plan.notes.append(f"camera {role:<6} {src} {shape[1]}x{shape[0]}")
+        stored = " (images inside the parquet)" if ft["dtype"] == "image" else ""
+        plan.notes.append(f"camera {role:<6} {src} {shape[1]}x{shape[0]}{stored}")
     for src in fmap.ignored_cameras(present):
         plan.notes.append(
             f"camera {src} IGNORED (no role reads it; map it with data.features.cameras.<table|wrist>)"

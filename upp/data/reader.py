@@ -17,6 +17,7 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import pandas as pd
 import pyarrow as pa
@@ -263,12 +264,26 @@ class LeRobotReader(layout.InfoView):
         perm = np.argsort(index, kind="stable")
         return {k: np.concatenate(v)[perm] for k, v in parts.items()}
 
+    @property
+    def image_keys(self) -> list[str]:
+        """Cameras stored as images inside the data parquet (dtype ``image``: LeRobot's
+        ``use_videos=False``, an encoded PNG/JPEG ``{bytes, path}`` struct per frame)."""
+        return [k for k, ft in self.features.items() if ft["dtype"] == "image"]
+
+    @property
+    def camera_keys(self) -> list[str]:
+        """Every camera: video features, then image features."""
+        return [*self.video_keys, *self.image_keys]
+
     def episode_frames(
         self, key: str, episode_index: int, size_hw: tuple[int, int] | None = None
     ) -> Iterator[np.ndarray]:
         """Decode the frames (H, W, 3) uint8 of one episode of camera ``key``, in order."""
+        if key in self.image_keys:
+            yield from self._parquet_frames(key, episode_index, size_hw)
+            return
         if key not in self.video_keys:
-            raise KeyError(f"{key!r} is not a video feature of {self.root}; have {self.video_keys}")
+            raise KeyError(f"{key!r} is not a camera of {self.root}; have {self.camera_keys}")
         ep = self.episodes.iloc[episode_index]
         path = self.video_file(key, episode_index)
         try:
@@ -277,6 +292,37 @@ class LeRobotReader(layout.InfoView):
             )
         except VideoError as e:
             raise DatasetError(path, f"episode {episode_index}: {e}") from e
+
+    def _parquet_frames(
+        self, key: str, episode_index: int, size_hw: tuple[int, int] | None
+    ) -> Iterator[np.ndarray]:
+        ep = self.episodes.iloc[episode_index]
+        path = self.root / layout.data_path(
+            self.info, int(ep["data/chunk_index"]), int(ep["data/file_index"])
+        )
+        table = read_parquet(path, [key, "episode_index", "frame_index"])
+        rows = np.flatnonzero(table.column("episode_index").to_numpy() == episode_index)
+        rows = rows[np.argsort(table.column("frame_index").to_numpy()[rows], kind="stable")]
+        cells = table.column(key).combine_chunks()
+        h, w = (int(v) for v in self.features[key]["shape"][:2])
+        for i, row in enumerate(rows):
+            cell = cells[int(row)].as_py()
+            data = cell.get("bytes") if isinstance(cell, dict) else None
+            image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None
+            if image is None:
+                raise DatasetError(
+                    path, f"episode {episode_index} frame {i}: {key} holds no decodable image bytes"
+                )
+            if image.shape[:2] != (h, w):
+                raise DatasetError(
+                    path,
+                    f"episode {episode_index} frame {i}: {key} is {image.shape[0]}x{image.shape[1]}, "
+                    f"features say {h}x{w}",
+                )
+            rgb = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+            if size_hw is not None and tuple(size_hw) != (h, w):
+                rgb = cv2.resize(rgb, (size_hw[1], size_hw[0]), interpolation=cv2.INTER_AREA)
+            yield rgb
 
     # ------------------------------------------------------------------ validation
 
@@ -289,11 +335,16 @@ class LeRobotReader(layout.InfoView):
         self._validate_data()
         for key in self.video_keys:
             self._validate_videos(key, decode)
+        if decode:
+            for key in self.image_keys:
+                for e in range(self.num_episodes):
+                    for _ in self.episode_frames(key, e):
+                        pass
 
     def _validate_data(self) -> None:
         eps = self.episodes
         fps = self.fps
-        own = [k for k, ft in self.features.items() if ft["dtype"] not in ("video", "image")]
+        own = [k for k, ft in self.features.items() if ft["dtype"] != "video"]
         for (chunk, file), group in eps.groupby(["data/chunk_index", "data/file_index"], sort=True):
             path = self.root / layout.data_path(self.info, int(chunk), int(file))
             table = read_parquet(path)

@@ -43,6 +43,8 @@ class Needs:
     def of_policy(cls, policy: Any) -> Needs:
         """The needs of an ``upp.policy.Policy`` (its encoder's and conditioner's input keys)."""
         inputs = tuple(policy.encoder.input_keys)
+        crop = getattr(policy, "crop", None)  # the prompt-aware crop reads its cameras too
+        inputs += tuple(crop.cameras) if crop is not None else ()
         goal = tuple(policy.goal_keys)
         return cls(
             cameras=tuple(k for k in keys.CAMERAS if k in inputs),

@@ -50,7 +50,8 @@ LAYERS: list[dict[str, tuple[str, ...]]] = [
             "upp.runtime",
             "upp.checkpoint",
             "upp.safe_instantiate",
-        )
+        ),
+        "arm": ("upp.arm",),
     },
     {"apps": ("upp.train", "upp.eval", "upp.collect", "upp.cli", "upp.structured", "upp.conf")},
 ]

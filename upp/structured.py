@@ -63,11 +63,13 @@ def schema(cls: type, instance: Any = None) -> type:
 @cache
 def register() -> None:
     """Store the schemas in Hydra's ConfigStore (idempotent)."""
+    from upp.arm.config import ArmEnvConfig
     from upp.runtime.guard import GuardConfig
     from upp.sim.config import EnvConfig
     from upp.sim.experts.config import ExpertConfig
 
     store = ConfigStore.instance()
     store.store(group="env", name="schema", node=schema(EnvConfig))
+    store.store(group="env", name="arm_schema", node=schema(ArmEnvConfig))
     store.store(group="guard", name="schema", node=schema(GuardConfig))
     store.store(group="expert", name="schema", node=schema(ExpertConfig))

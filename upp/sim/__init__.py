@@ -50,7 +50,17 @@ _SOURCES: dict[str, str] = {
     "TaskSpec": "upp.sim.spec",
 }
 
-__all__ = sorted(_SOURCES)
+__all__ = sorted([*_SOURCES, "make_env"])
+
+
+def make_env(config: Any, **kwargs: Any) -> Any:
+    """The env that ``config`` names (``type(config).ENV_ENTRY_POINT``, "module:Class"): a PushEnv
+    for an ``EnvConfig``, the arm env for an ``upp.arm.config.ArmEnvConfig``."""
+    entry = getattr(type(config), "ENV_ENTRY_POINT", None)
+    if not isinstance(entry, str) or ":" not in entry:
+        raise ValueError(f"make_env needs an EnvConfig (or a subclass), got {type(config).__name__}")
+    module, name = entry.split(":")
+    return getattr(importlib.import_module(module), name)(config, **kwargs)
 
 
 def __getattr__(name: str) -> Any:

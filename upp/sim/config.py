@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 from upp import validate
 from upp.camera import CameraConfig
@@ -185,6 +186,9 @@ class EnvConfig:
     - ``scene``: the scene-sampler preset used when ``reset`` gets no scene (``upp.sim.scenes``),
       drawn from the seed stream ``scene_split`` (``"train"`` or ``"eval"``).
     """
+
+    ENV_ENTRY_POINT: ClassVar[str] = "upp.sim.env:PushEnv"
+    """The env this config builds (``upp.sim.make_env``); subclasses name theirs (the arm env)."""
 
     image_width_px: int = 320
     image_height_px: int = 240

@@ -156,15 +156,24 @@ class PushEnv(gym.Env):
             self._renderer.close()
         cfg = self.config
         self._scene = scene
-        self._model, self._handles = build_model(scene, cfg)
+        self._model, self._handles = self._build_model(scene)
         self._data = mujoco.MjData(self._model)
-        mujoco.mj_forward(self._model, self._data)
         self._target = np.array([*scene.ee_start_xy_m, wrap_angle(scene.ee_start_yaw_rad)])  # (x, y, yaw)
+        self._init_effector()
+        mujoco.mj_forward(self._model, self._data)
         for _ in range(round(SETTLE_S / cfg.physics_dt_s)):
             mujoco.mj_step(self._model, self._data)
         self._renderer = SceneRenderer(
             self._model, self._handles, cfg.image_width_px, cfg.image_height_px, cfg.render
         )
+
+    def _build_model(self, scene: SceneSpec) -> tuple[mujoco.MjModel, SceneHandles]:
+        """The episode's model: the scene with the floating gripper (the arm env puts in the arm)."""
+        return build_model(scene, self.config)
+
+    def _init_effector(self) -> None:
+        """Put the gripper at the start target before the first ``mj_forward`` (the model already
+        starts the floating gripper there; the arm env sets its joints)."""
 
     def _camera_model(self, cam_id: int, cam_cfg: CameraConfig) -> PinholeCamera:
         d = self._data

@@ -24,6 +24,7 @@ Physics and contact choices (MuJoCo's modelling guide, and measurements in
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -54,27 +55,51 @@ def object_name(i: int) -> str:
     return f"object_{i}"
 
 
-def _fmt(values: object) -> str:
+def fmt(values: object) -> str:
+    """Numbers as an MJCF attribute string (9 significant digits)."""
     return " ".join(f"{float(v):.9g}" for v in np.atleast_1d(np.asarray(values, dtype=np.float64)))
 
 
-def _camera_element(parent: ET.Element, name: str, cfg: CameraConfig, width_px: int, height_px: int) -> None:
+def camera_element(parent: ET.Element, name: str, cfg: CameraConfig, width_px: int, height_px: int) -> None:
     rot = look_at_rotation(np.array(cfg.pos_m), np.array(cfg.lookat_m), np.array(cfg.up))
     xyaxes = np.concatenate([rot[:, 0], -rot[:, 1]])  # MuJoCo camera: x right, y up
     attrs = {
-        k: _fmt(v)
+        k: fmt(v)
         for k, v in mujoco_camera_attributes(Intrinsics.from_config(cfg, width_px, height_px)).items()
     }
-    ET.SubElement(parent, "camera", name=name, pos=_fmt(cfg.pos_m), xyaxes=_fmt(xyaxes), **attrs)
+    ET.SubElement(parent, "camera", name=name, pos=fmt(cfg.pos_m), xyaxes=fmt(xyaxes), **attrs)
 
 
-def _gripper_body(world: ET.Element, cfg: EnvConfig, scene: SceneSpec) -> None:
-    g = cfg.gripper
+EffectorBuilder = Callable[[ET.Element, ET.Element, EnvConfig, SceneSpec], None]
+"""Adds what moves the fingers to a scene's MJCF: ``(root, worldbody, cfg, scene)``. The default
+(:func:`floating_gripper`) is PushEnv's mocap-welded gripper; ``upp.arm.model`` puts it on the OM-Y."""
+
+
+def floating_gripper(root: ET.Element, world: ET.Element, cfg: EnvConfig, scene: SceneSpec) -> None:
+    """PushEnv's gripper: a gravity-compensated free body welded to a mocap target at the EE start."""
     start = np.array([*scene.ee_start_xy_m, cfg.ee_height_m])
-    quat = _fmt([np.cos(scene.ee_start_yaw_rad / 2), 0, 0, np.sin(scene.ee_start_yaw_rad / 2)])
-    ET.SubElement(world, "body", name=MOCAP_BODY, mocap="true", pos=_fmt(start), quat=quat)
-    body = ET.SubElement(world, "body", name=GRIPPER_BODY, pos=_fmt(start), quat=quat, gravcomp="1")
+    quat = fmt([np.cos(scene.ee_start_yaw_rad / 2), 0, 0, np.sin(scene.ee_start_yaw_rad / 2)])
+    ET.SubElement(world, "body", name=MOCAP_BODY, mocap="true", pos=fmt(start), quat=quat)
+    body = ET.SubElement(world, "body", name=GRIPPER_BODY, pos=fmt(start), quat=quat, gravcomp="1")
     ET.SubElement(body, "freejoint", name="gripper_joint")
+    gripper_geoms(body, cfg)
+    equality = ET.SubElement(root, "equality")
+    ET.SubElement(
+        equality,
+        "weld",
+        body1=GRIPPER_BODY,
+        body2=MOCAP_BODY,
+        solref=fmt([cfg.gripper.weld_timeconst_s, 1.0]),
+    )
+    contact = ET.SubElement(root, "contact")
+    ET.SubElement(contact, "exclude", body1=GRIPPER_BODY, body2="world")
+
+
+def gripper_geoms(body: ET.Element, cfg: EnvConfig) -> None:
+    """The gripper's parts in ``body`` (whose frame is upp's EE frame: origin at the EE point between
+    the fingertips, z up the tool, jaw opening along y): EE site, finger pads, palm, the wrist above
+    it (visual), the wrist camera with its housing."""
+    g = cfg.gripper
     ET.SubElement(body, "site", name=EE_SITE, size="0.003", rgba="0 1 0 0")
     finger_half = np.array([g.finger_width_m, g.finger_thickness_m, g.finger_length_m]) / 2
     y_off = g.finger_gap_m / 2 + g.finger_thickness_m / 2
@@ -84,11 +109,11 @@ def _gripper_body(world: ET.Element, cfg: EnvConfig, scene: SceneSpec) -> None:
             "geom",
             name=name,
             type="box",
-            size=_fmt(finger_half),
-            pos=_fmt([0.0, sign * y_off, finger_half[2]]),
-            friction=_fmt([g.friction, 0.005, 0.0001]),
-            rgba=_fmt(g.rgba),
-            mass=_fmt(0.1 * g.mass_kg),
+            size=fmt(finger_half),
+            pos=fmt([0.0, sign * y_off, finger_half[2]]),
+            friction=fmt([g.friction, 0.005, 0.0001]),
+            rgba=fmt(g.rgba),
+            mass=fmt(0.1 * g.mass_kg),
         )
     palm_half = np.array(g.palm_size_m) / 2
     palm_z = g.finger_length_m + palm_half[2]
@@ -97,11 +122,11 @@ def _gripper_body(world: ET.Element, cfg: EnvConfig, scene: SceneSpec) -> None:
         "geom",
         name="palm",
         type="box",
-        size=_fmt(palm_half),
-        pos=_fmt([0.0, 0.0, palm_z]),
-        friction=_fmt([g.friction, 0.005, 0.0001]),
-        rgba=_fmt(g.rgba),
-        mass=_fmt(0.8 * g.mass_kg),
+        size=fmt(palm_half),
+        pos=fmt([0.0, 0.0, palm_z]),
+        friction=fmt([g.friction, 0.005, 0.0001]),
+        rgba=fmt(g.rgba),
+        mass=fmt(0.8 * g.mass_kg),
     )
     # The arm's wrist above the palm: visual only, but it occludes the table camera as the real arm does.
     wrist_len = 0.10
@@ -110,12 +135,12 @@ def _gripper_body(world: ET.Element, cfg: EnvConfig, scene: SceneSpec) -> None:
         "geom",
         name="wrist_link",
         type="cylinder",
-        size=_fmt([0.035, wrist_len / 2]),
-        pos=_fmt([0.0, 0.0, palm_z + palm_half[2] + wrist_len / 2]),
+        size=fmt([0.035, wrist_len / 2]),
+        pos=fmt([0.0, 0.0, palm_z + palm_half[2] + wrist_len / 2]),
         contype="0",
         conaffinity="0",
         rgba="0.85 0.85 0.87 1",
-        mass=_fmt(1e-3),
+        mass=fmt(1e-3),
     )
     cam = cfg.wrist_camera
     ET.SubElement(
@@ -124,11 +149,11 @@ def _gripper_body(world: ET.Element, cfg: EnvConfig, scene: SceneSpec) -> None:
         name="wrist_camera_housing",
         type="box",
         size="0.012 0.021 0.011",
-        pos=_fmt([cam.pos_m[0], cam.pos_m[1], cam.pos_m[2] + 0.012]),
+        pos=fmt([cam.pos_m[0], cam.pos_m[1], cam.pos_m[2] + 0.012]),
         contype="0",
         conaffinity="0",
         rgba="0.2 0.2 0.22 1",
-        mass=_fmt(1e-3),
+        mass=fmt(1e-3),
     )
     # Bracket from the wrist to the housing, above the lens so that it stays out of the camera's view.
     bracket_x = (0.035, cam.pos_m[0] - 0.012)
@@ -137,24 +162,25 @@ def _gripper_body(world: ET.Element, cfg: EnvConfig, scene: SceneSpec) -> None:
         "geom",
         name="wrist_camera_bracket",
         type="box",
-        size=_fmt([max(1e-3, (bracket_x[1] - bracket_x[0]) / 2), 0.008, 0.004]),
-        pos=_fmt([(bracket_x[0] + bracket_x[1]) / 2, cam.pos_m[1], cam.pos_m[2] + 0.017]),
+        size=fmt([max(1e-3, (bracket_x[1] - bracket_x[0]) / 2), 0.008, 0.004]),
+        pos=fmt([(bracket_x[0] + bracket_x[1]) / 2, cam.pos_m[1], cam.pos_m[2] + 0.017]),
         contype="0",
         conaffinity="0",
         rgba="0.2 0.2 0.22 1",
-        mass=_fmt(1e-3),
+        mass=fmt(1e-3),
     )
-    _camera_element(body, WRIST_CAMERA, cam, cfg.image_width_px, cfg.image_height_px)
+    camera_element(body, WRIST_CAMERA, cam, cfg.image_width_px, cfg.image_height_px)
 
 
-def scene_xml(scene: SceneSpec, cfg: EnvConfig) -> str:
-    """MJCF text of ``scene`` under ``cfg`` (readable, so a scene can be inspected or saved)."""
+def scene_xml(scene: SceneSpec, cfg: EnvConfig, effector: EffectorBuilder = floating_gripper) -> str:
+    """MJCF text of ``scene`` under ``cfg`` with the gripper moved by ``effector`` (readable, so a
+    scene can be inspected or saved)."""
     root = ET.Element("mujoco", model="upp_push")
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
     ET.SubElement(
         root,
         "option",
-        timestep=_fmt(cfg.physics_dt_s),
+        timestep=fmt(cfg.physics_dt_s),
         integrator="implicitfast",
         cone="elliptic",
         impratio="10",
@@ -188,7 +214,7 @@ def scene_xml(scene: SceneSpec, cfg: EnvConfig) -> str:
         name="floor",
         type="plane",
         size="3 3 0.1",
-        pos=_fmt([0, 0, FLOOR_Z_M]),
+        pos=fmt([0, 0, FLOOR_Z_M]),
         rgba="0.35 0.36 0.38 1",
     )
     tx, ty = cfg.table_x_m, cfg.table_y_m
@@ -197,10 +223,10 @@ def scene_xml(scene: SceneSpec, cfg: EnvConfig) -> str:
         "geom",
         name="table",
         type="box",
-        size=_fmt([(tx[1] - tx[0]) / 2, (ty[1] - ty[0]) / 2, TABLE_THICKNESS_M / 2]),
-        pos=_fmt([(tx[0] + tx[1]) / 2, (ty[0] + ty[1]) / 2, -TABLE_THICKNESS_M / 2]),
-        friction=_fmt([TABLE_FRICTION, 0.005, 0.0001]),
-        rgba=_fmt(TABLE_RGBA),
+        size=fmt([(tx[1] - tx[0]) / 2, (ty[1] - ty[0]) / 2, TABLE_THICKNESS_M / 2]),
+        pos=fmt([(tx[0] + tx[1]) / 2, (ty[0] + ty[1]) / 2, -TABLE_THICKNESS_M / 2]),
+        friction=fmt([TABLE_FRICTION, 0.005, 0.0001]),
+        rgba=fmt(TABLE_RGBA),
     )
     ET.SubElement(
         world,
@@ -211,14 +237,14 @@ def scene_xml(scene: SceneSpec, cfg: EnvConfig) -> str:
         pos="0 0 0.025",
         rgba="0.85 0.85 0.87 1",
     )
-    _camera_element(world, TABLE_CAMERA, cfg.table_camera, cfg.image_width_px, cfg.image_height_px)
+    camera_element(world, TABLE_CAMERA, cfg.table_camera, cfg.image_width_px, cfg.image_height_px)
     for i, obj in enumerate(scene.objects):
         body = ET.SubElement(
             world,
             "body",
             name=object_name(i),
-            pos=_fmt([obj.x_m, obj.y_m, obj.size_m[2] / 2 + SETTLE_CLEARANCE_M]),
-            quat=_fmt([np.cos(obj.theta_rad / 2), 0, 0, np.sin(obj.theta_rad / 2)]),
+            pos=fmt([obj.x_m, obj.y_m, obj.size_m[2] / 2 + SETTLE_CLEARANCE_M]),
+            quat=fmt([np.cos(obj.theta_rad / 2), 0, 0, np.sin(obj.theta_rad / 2)]),
         )
         ET.SubElement(body, "freejoint", name=f"{object_name(i)}_joint")
         ET.SubElement(
@@ -226,22 +252,12 @@ def scene_xml(scene: SceneSpec, cfg: EnvConfig) -> str:
             "geom",
             name=object_name(i),
             type="box",
-            size=_fmt(np.array(obj.size_m) / 2),
-            mass=_fmt(obj.mass_kg),
-            friction=_fmt([obj.friction, 0.005, 0.0001]),
-            rgba=_fmt(obj.rgba),
+            size=fmt(np.array(obj.size_m) / 2),
+            mass=fmt(obj.mass_kg),
+            friction=fmt([obj.friction, 0.005, 0.0001]),
+            rgba=fmt(obj.rgba),
         )
-    _gripper_body(world, cfg, scene)
-    equality = ET.SubElement(root, "equality")
-    ET.SubElement(
-        equality,
-        "weld",
-        body1=GRIPPER_BODY,
-        body2=MOCAP_BODY,
-        solref=_fmt([cfg.gripper.weld_timeconst_s, 1.0]),
-    )
-    contact = ET.SubElement(root, "contact")
-    ET.SubElement(contact, "exclude", body1=GRIPPER_BODY, body2="world")
+    effector(root, world, cfg, scene)
     return ET.tostring(root, encoding="unicode")
 
 
@@ -254,9 +270,9 @@ class SceneHandles:
     object_qpos: np.ndarray  # (N,) qpos address of each free joint (x, y, z, qw, qx, qy, qz)
     object_half_size_m: np.ndarray  # (N, 3)
     gripper_body: int
-    gripper_qpos: int
-    gripper_qvel: int
-    mocap: int
+    gripper_qpos: int | None  # None where the gripper has no free joint (on the arm)
+    gripper_qvel: int | None
+    mocap: int | None  # None where no mocap target drives the gripper (on the arm)
     ee_site: int
     finger_geoms: tuple[int, int]
     table_camera: int
@@ -279,15 +295,17 @@ class SceneHandles:
             [model.jnt_qposadr[jid(f"{object_name(i)}_joint")] for i in range(n_objects)], dtype=np.int64
         )
         gripper_joint = jid("gripper_joint")
+        free = gripper_joint >= 0
+        mocap_body = bid(MOCAP_BODY)
         return cls(
             object_body=bodies,
             object_geom=geoms,
             object_qpos=qpos,
             object_half_size_m=model.geom_size[geoms].copy(),
             gripper_body=bid(GRIPPER_BODY),
-            gripper_qpos=int(model.jnt_qposadr[gripper_joint]),
-            gripper_qvel=int(model.jnt_dofadr[gripper_joint]),
-            mocap=int(model.body_mocapid[bid(MOCAP_BODY)]),
+            gripper_qpos=int(model.jnt_qposadr[gripper_joint]) if free else None,
+            gripper_qvel=int(model.jnt_dofadr[gripper_joint]) if free else None,
+            mocap=int(model.body_mocapid[mocap_body]) if mocap_body >= 0 else None,
             ee_site=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, EE_SITE),
             finger_geoms=(gid(FINGER_GEOMS[0]), gid(FINGER_GEOMS[1])),
             table_camera=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, TABLE_CAMERA),
@@ -295,7 +313,9 @@ class SceneHandles:
         )
 
 
-def build_model(scene: SceneSpec, cfg: EnvConfig) -> tuple[mujoco.MjModel, SceneHandles]:
-    """Compile ``scene`` into a model and resolve its named parts."""
-    model = mujoco.MjModel.from_xml_string(scene_xml(scene, cfg))
+def build_model(
+    scene: SceneSpec, cfg: EnvConfig, effector: EffectorBuilder = floating_gripper
+) -> tuple[mujoco.MjModel, SceneHandles]:
+    """Compile ``scene`` (its gripper moved by ``effector``) into a model and resolve its named parts."""
+    model = mujoco.MjModel.from_xml_string(scene_xml(scene, cfg, effector))
     return model, SceneHandles.resolve(model, scene.n_objects)

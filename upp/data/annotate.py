@@ -12,29 +12,23 @@ group with, or the direction to singulate along). Two steps:
         writes DST: SRC with the prompt column added (or replaced for the annotated episodes) and
         each annotated episode's task string set to its skill; SRC is never modified
 
-Every episode needs a prompt when SRC has none. DST is built in a hidden folder beside it and
-renamed into place when complete, so an interrupted run leaves no half-written dataset.
+Every episode needs a prompt when SRC has none. DST is written by ``upp.data.derive`` (built
+beside it, validated, renamed into place: an interrupted run leaves no half-written dataset).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
-import shutil
-import uuid
 from collections.abc import Mapping
 from pathlib import Path
 
 import cv2
 import numpy as np
-import pandas as pd
-import pyarrow as pa
-import pyarrow.parquet as pq
 
 from upp import keys
-from upp.data import layout, stats
-from upp.data.reader import LeRobotReader, read_parquet
+from upp.data.derive import derive_dataset
+from upp.data.reader import LeRobotReader
 from upp.fileio import atomic_write_text
 from upp.prompt import TASKS, Prompt
 
@@ -103,7 +97,6 @@ def annotate(
     """Write ``dst``: ``src`` with ``prompts[e]`` as episode ``e``'s prompt and skill (see the module
     docstring). Raises ValueError naming the episodes without one when ``src`` has no prompts."""
     reader = LeRobotReader(src)
-    reader.validate()
     key = _table_key(reader, table)
     h, w = (int(v) for v in reader.features[key]["shape"][:2])
     n = reader.num_episodes
@@ -113,82 +106,27 @@ def annotate(
     for e, p in prompts.items():
         if tuple(p.image_size) != (w, h):
             raise ValueError(f"episode {e}: the prompt refers to a {p.image_size} image, {key} is {w}x{h}")
-    has_prompt = prompt_key in reader.features
     missing = [e for e in range(n) if e not in prompts]
-    if missing and not has_prompt:
+    if missing and prompt_key not in reader.features:
         raise ValueError(
             f"{src} has no {prompt_key!r}: every episode needs a prompt; episodes {missing[:20]} have none"
         )
-    if dst.exists():
+    if Path(dst).exists():
         raise ValueError(f"--out {dst} exists; annotation writes a new dataset")
-    staging = dst.parent / f".{dst.name}.annotating-{uuid.uuid4().hex[:8]}"
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copytree(src, staging, ignore=shutil.ignore_patterns(layout.STAGING_DIR))
-    try:
-        _rewrite(reader, staging, prompts, prompt_key, (w, h))
-        LeRobotReader(staging).validate()
-        os.replace(staging, dst)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
-    return dst
-
-
-def _rewrite(
-    reader: LeRobotReader, root: Path, prompts: Mapping[int, Prompt], key: str, size: tuple[int, int]
-) -> None:
-    old_tasks = reader.episode_tasks()
-    tasks = [prompts[e].task if e in prompts else t for e, t in enumerate(old_tasks)]
-    task_index = {t: i for i, t in enumerate(dict.fromkeys(tasks))}
-    per_episode = np.zeros((reader.num_episodes, 4), np.float32)
-    if key in reader.features:
-        per_episode[:] = reader.read_columns([key])[key][reader.episodes["dataset_from_index"].to_numpy()]
+    per_episode = np.zeros((n, 4), np.float32)
+    if prompt_key in reader.features:
+        per_episode[:] = reader.read_columns([prompt_key])[prompt_key][reader.episodes["dataset_from_index"]]
     for e, p in prompts.items():
         per_episode[e] = [*p.u1, *p.u2]
-    for path in reader.data_files():
-        out = root / path.relative_to(reader.root)
-        table = read_parquet(path)
-        ep = table.column("episode_index").to_numpy()
-        values = pa.FixedSizeListArray.from_arrays(pa.array(per_episode[ep].reshape(-1), pa.float32()), 4)
-        table = _set_column(table, key, values)
-        table = _set_column(table, "task_index", pa.array([task_index[tasks[e]] for e in ep], pa.int64()))
-        pq.write_table(table.replace_schema_metadata(None), out)
-    frame = pd.DataFrame(
-        {"task_index": list(task_index.values())}, index=pd.Index(list(task_index), name="task")
-    )
-    frame.to_parquet(root / layout.TASKS_PATH)
-    ep_stats = {}
-    for path in sorted((reader.root / layout.EPISODES_DIR).glob("*/*.parquet")):
-        table = read_parquet(path)
-        ep = table.column("episode_index").to_numpy()
-        table = _set_column(table, "tasks", pa.array([[tasks[e]] for e in ep], pa.list_(pa.string())))
-        lengths = table.column("length").to_numpy()
-        for e, length in zip(ep, lengths, strict=True):
-            ep_stats[int(e)] = stats.vector_stats(np.repeat(per_episode[e][None], int(length), axis=0))
-        for name in layout.STAT_NAMES:
-            column = [np.asarray(ep_stats[int(e)][name]).tolist() for e in ep]
-            table = _set_column(table, f"stats/{key}/{name}", pa.array(column))
-        pq.write_table(table, root / path.relative_to(reader.root))
-    info = json.loads((reader.root / layout.INFO_PATH).read_text())
-    info["features"][key] = {
+    tasks = [prompts[e].task if e in prompts else t for e, t in enumerate(reader.episode_tasks())]
+    feature = {
         "dtype": "float32",
         "shape": [4],
         "names": PROMPT_NAMES,
-        "info": {"image_width_px": size[0], "image_height_px": size[1]},
+        "info": {"image_width_px": w, "image_height_px": h},
     }
-    info["total_tasks"] = len(task_index)
-    all_stats = json.loads((reader.root / layout.STATS_PATH).read_text())
-    all_stats[key] = stats.to_json(
-        {key: stats.aggregate([{key: ep_stats[e]} for e in sorted(ep_stats)])[key]}
-    )[key]
-    atomic_write_text(root / layout.STATS_PATH, json.dumps(all_stats, indent=4))
-    atomic_write_text(root / layout.INFO_PATH, json.dumps(info, indent=4))  # meta/info.json last
-
-
-def _set_column(table: pa.Table, name: str, values: pa.Array) -> pa.Table:
-    if name in table.column_names:
-        return table.set_column(table.column_names.index(name), name, values)
-    return table.append_column(name, values)
+    rows = np.repeat(per_episode, reader.episodes["length"].to_numpy(), axis=0)  # (N, 4) in index order
+    return derive_dataset(src, dst, {prompt_key: rows}, {prompt_key: feature}, tasks)
 
 
 # ---------------------------------------------------------------------- command line

@@ -1,14 +1,16 @@
-"""``upp-data``: the dataset commands of ``upp.data.cli``, plus ``check PATH --for OVERRIDES``.
+"""``upp-data``: the dataset commands of ``upp.data.cli``, plus two that need more than ``upp.data``:
 
     upp-data check PATH --for experiment=tiny [model/conditioning=goal_image data/features=omy ...]
+    upp-data convert-joints SRC --out DST [--base-pos X Y Z]   joint space -> EE poses (upp.arm.dataset)
 
+``check --for``
 composes the training config those overrides give (``upp-train``'s, with ``data=lerobot
 data.root=PATH``), builds its policy to learn what it reads (cameras, object poses, prompt, goal
 image) and reports, before any training, whether the dataset can train it: cameras used and
 ignored, the frame rate and what happens to it, tasks and the skills they map to, the prompt, the
 episodes kept and the validation split. Exit status 1 when it cannot, each problem naming the
-feature and what would fix it. It lives above ``upp.data`` (it builds a policy); ``python -m
-upp.data_cli`` runs it.
+feature and what would fix it. These live above ``upp.data`` (they build a policy, run the arm's
+kinematics); ``python -m upp.data_cli`` runs them.
 """
 
 from __future__ import annotations
@@ -108,7 +110,29 @@ def main(argv: Sequence[str] | None = None) -> int:
             help="upp-train overrides (e.g. experiment=tiny model/conditioning=goal_image): can it train that?",
         )
 
-    args = build_parser(add_for).parse_args(argv)
+    def add_convert(sub: argparse._SubParsersAction) -> None:
+        p = sub.add_parser("convert-joints", help="joint-space OM-Y state/action -> EE poses (a new dataset)")
+        p.add_argument("path", type=Path)
+        p.add_argument("--out", type=Path, required=True)
+        p.add_argument(
+            "--base-pos",
+            type=float,
+            nargs=3,
+            default=[0.0, 0.0, 0.0],
+            metavar=("X", "Y", "Z"),
+            help="the robot base in the world frame, m (the rig: 0 0 0; the simulator: 0 0 -0.092)",
+        )
+
+    args = build_parser(add_for, add_convert).parse_args(argv)
+    if args.command == "convert-joints":
+        from upp.arm.dataset import convert_joint_dataset
+
+        try:
+            print(convert_joint_dataset(args.path, args.out, tuple(args.base_pos)))
+        except (DatasetError, ValueError) as e:
+            print(f"upp-data convert-joints: error: {e}", file=sys.stderr)
+            return 1
+        return 0
     if args.command != "check" or not args.for_overrides:
         return run(args)
     try:

@@ -133,31 +133,54 @@ def set_tasks(root: Path, tasks: list[str]) -> Path:
     return root
 
 
-def reshape_vectors(root: Path, names: Mapping[str, list[str]]) -> Path:
-    """Give each vector feature ``key`` the width ``len(names[key])`` (its values cycled) and those
-    names: e.g. joint-space state, or LeRobot's 9-D ``observation.environment_state``."""
+def set_vectors(root: Path, values: Mapping[str, tuple[np.ndarray, list[str]]]) -> Path:
+    """Replace each vector feature ``key`` by ``values[key] = (array (N, D) in index order, names)``."""
 
     def data(table: pa.Table) -> pa.Table:
-        for key, new in names.items():
-            flat = table.column(key).combine_chunks().flatten().to_numpy().reshape(table.num_rows, -1)
-            wide = np.resize(flat.T, (len(new), table.num_rows)).T  # (N, D) first columns, cycled
-            col = pa.FixedSizeListArray.from_arrays(pa.array(wide.reshape(-1), pa.float32()), len(new))
-            table = table.set_column(table.column_names.index(key), key, col)
+        rows = table.column("index").to_numpy()
+        for key, (array, names) in values.items():
+            flat = pa.array(np.asarray(array, np.float32)[rows].reshape(-1), pa.float32())
+            table = table.set_column(
+                table.column_names.index(key), key, pa.FixedSizeListArray.from_arrays(flat, len(names))
+            )
         return table
 
     def features(info: dict) -> None:
-        for key, new in names.items():
-            info["features"][key].update(shape=[len(new)], names=list(new))
+        for key, (_, names) in values.items():
+            info["features"][key].update(shape=[len(names)], names=list(names))
 
     _edit_json(root / layout.INFO_PATH, features)
     _edit_parquets(_data_files(root), data)
     return root
 
 
-def joint_space(root: Path, dim: int = 8) -> Path:
-    """State and action as ``dim``-D joint positions + gripper (the OM-Y recordings' form)."""
-    names = [f"joint{j + 1}_rad" for j in range(dim - 1)] + ["gripper"]
-    return reshape_vectors(root, {keys.STATE: names, keys.ACTION: names})
+def reshape_vectors(root: Path, names: Mapping[str, list[str]]) -> Path:
+    """Give each vector feature ``key`` the width ``len(names[key])`` (its values cycled) and those
+    names: e.g. LeRobot's 9-D ``observation.environment_state``."""
+    columns = LeRobotReader(root).read_columns(list(names))
+    return set_vectors(
+        root, {k: (np.resize(columns[k].T, (len(n), len(columns[k]))).T, n) for k, n in names.items()}
+    )
+
+
+OMY_JOINT_NAMES = [f"joint{j}" for j in range(1, 7)] + ["rh_r1_joint", "rh_l1_joint"]
+"""8-D joint state of an OM-Y recording: six arm joints and the gripper's two finger joints."""
+
+
+def joint_space(root: Path) -> Path:
+    """State and action as the OM-Y's 8-D joint positions (rad): frame i of episode e at the
+    simulator's home pose turned by ``0.01 i`` about joint 1 and ``0.02 e`` about joint 6."""
+    from upp.arm.kinematics import Q_SIM_HOME
+
+    reader = LeRobotReader(root)
+    ep = np.repeat(np.arange(reader.num_episodes), reader.episodes["length"].to_numpy())
+    frame = np.concatenate([np.arange(n) for n in reader.episodes["length"].to_numpy()])
+    q = np.zeros((reader.num_frames, 8))
+    q[:, :6] = Q_SIM_HOME
+    q[:, 0] += 0.01 * frame
+    q[:, 5] += 0.02 * ep
+    q[:, 6:] = 0.5
+    return set_vectors(root, {keys.STATE: (q, OMY_JOINT_NAMES), keys.ACTION: (q + 0.005, OMY_JOINT_NAMES)})
 
 
 def images_in_parquet(root: Path) -> Path:

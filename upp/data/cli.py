@@ -126,13 +126,15 @@ def show(root: Path, episode: int, out: Path) -> Path:
 
 def build_parser(
     extend_check: Callable[[argparse.ArgumentParser], None] | None = None,
+    extend_commands: Callable[[argparse._SubParsersAction], None] | None = None,
 ) -> argparse.ArgumentParser:
-    """The ``upp-data`` parser; ``extend_check`` adds options to ``check`` (``upp.data_cli``'s ``--for``)."""
+    """The ``upp-data`` parser; ``extend_check`` adds options to ``check`` and ``extend_commands``
+    more commands (``upp.data_cli``'s ``--for`` and ``convert-joints``)."""
     parser = argparse.ArgumentParser(prog="upp-data", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     check = sub.add_parser("check", help="validate a dataset and print its summary")
     check.add_argument("path", type=Path)
-    check.add_argument("--decode", action="store_true", help="also decode every video frame (slow)")
+    check.add_argument("--decode", action="store_true", help="also decode every frame (slow)")
     if extend_check is not None:
         extend_check(check)
     sh = sub.add_parser("show", help="write one episode as an mp4 or a PNG contact sheet")
@@ -140,6 +142,8 @@ def build_parser(
     sh.add_argument("--episode", type=int, required=True)
     sh.add_argument("--out", type=Path, required=True, help="FILE.mp4 or FILE.png")
     add_annotate_parser(sub)
+    if extend_commands is not None:
+        extend_commands(sub)
     return parser
 
 

@@ -16,7 +16,7 @@ from upp.prompt import Prompt
 
 MetadataValue = int | float | str | bool
 
-_POSE_NAMES = ["x_m", "y_m", "z_m", "qw", "qx", "qy", "qz"]
+POSE_NAMES = ["x_m", "y_m", "z_m", "qw", "qx", "qy", "qz"]
 _PROMPT_NAMES = ["u1x_px", "u1y_px", "u2x_px", "u2y_px"]
 _NUMERIC_DTYPES = {"float32", "float64", "int64", "int32", "bool"}
 
@@ -45,8 +45,8 @@ def push_features(
     return {
         keys.IMAGE_TABLE: camera(table_hw),
         keys.IMAGE_WRIST: camera(wrist_hw),
-        keys.STATE: {"dtype": "float32", "shape": [keys.STATE_DIM], "names": list(_POSE_NAMES)},
-        keys.ACTION: {"dtype": "float32", "shape": [keys.ACTION_DIM], "names": list(_POSE_NAMES)},
+        keys.STATE: {"dtype": "float32", "shape": [keys.STATE_DIM], "names": list(POSE_NAMES)},
+        keys.ACTION: {"dtype": "float32", "shape": [keys.ACTION_DIM], "names": list(POSE_NAMES)},
         keys.ENV_STATE: {"dtype": "float32", "shape": [keys.ENV_STATE_DIM], "names": env_names},
         keys.PROMPT: {
             "dtype": "float32",

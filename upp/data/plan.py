@@ -24,8 +24,8 @@ from upp.prompt import TASKS
 
 CAMERA_DTYPES = ("video", "image")
 JOINT_CONVERSION = (
-    "convert it to EE poses through the arm's forward kinematics, written as a new dataset "
-    "(the OM-Y conversion lands with upp.arm.kinematics, issue 22)"
+    "convert it to EE poses through the OM-Y's forward kinematics into a new dataset with "
+    "`upp-data convert-joints SRC --out DST` (upp.arm.dataset)"
 )
 
 

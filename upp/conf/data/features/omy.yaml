@@ -3,7 +3,7 @@
 # cam_scene1 looks at the table (the prompt's image), cam_wrist rides on the gripper; cam_scene2 is
 # a second scene view that upp's models do not read: it is reported as ignored.
 # The recordings' state and action are joint space (+ gripper): `upp-data check --for ...` refuses
-# them until they are converted to EE poses (issue 22, upp.arm.kinematics).
+# them; `upp-data convert-joints SRC --out DST` writes their EE poses (OM-Y forward kinematics).
 # 15 fps is resampled to the 10 Hz control rate (upp.data.resample).
 defaults:
   - upp

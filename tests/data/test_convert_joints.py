@@ -63,3 +63,43 @@ def test_joint_columns_are_found_by_name_or_refused():
     assert arm_joint_columns(None, 8, "s") == [0, 1, 2, 3, 4, 5]
     with pytest.raises(ValueError, match=r"need one component named like 'joint4'"):
         arm_joint_columns(["joint1", "joint2", "joint3", "joint5", "joint6", "joint16"], 6, "s")
+
+
+def test_an_omy_recording_goes_from_refused_to_trained(tmp_path, capsys):
+    """The authors' OM-Y layout end to end: 15 fps, cam_wrist / cam_scene1 / cam_scene2, 8-D joint
+    state, free-text tasks, no prompt, no object poses. Refused (naming each feature), then
+    converted (convert-joints) and annotated (annotate on cam_scene1): it trains the prompt preset."""
+    src = foreign.upp_dataset_at_fps(tmp_path / "rec", 15, [1.0, 0.8, 1.2], ["displacement"] * 3)
+    foreign.rename_features(src, {keys.IMAGE_TABLE: "observation.images.cam_scene1"})
+    foreign.rename_features(src, {keys.IMAGE_WRIST: "observation.images.cam_wrist"})
+    foreign.copy_camera(src, "observation.images.cam_scene1", "observation.images.cam_scene2")
+    foreign.drop_feature(src, keys.PROMPT)
+    foreign.drop_feature(src, keys.ENV_STATE)
+    foreign.joint_space(src)
+    foreign.set_tasks(
+        src, ["push the red block to the corner", "group the two blocks", "separate the blue block"]
+    )
+    status, out = check_for(src, "data/features=omy", capsys=capsys)
+    assert status == 1
+    assert "fps     15 resampled to the 10 Hz control rate" in out
+    assert "camera observation.images.cam_scene2 IGNORED" in out
+    assert "state 'observation.state' is float32 [8]" in out and "needs the prompt" in out
+    assert data_main(["convert-joints", str(src), "--out", str(tmp_path / "ee")]) == 0
+    status, out = check_for(
+        tmp_path / "ee", "data/features=omy", "model/conditioning=goal_image", capsys=capsys
+    )
+    assert status == 0, out  # goal-image conditioning needs no prompt: trainable already
+    argv = [
+        "annotate",
+        str(tmp_path / "ee"),
+        "--out",
+        str(tmp_path / "ready"),
+        "--table",
+        "observation.images.cam_scene1",
+    ]
+    for e, task in enumerate(["displacement", "grouping", "singulation"]):
+        argv += ["--prompt", str(e), task, "10", "20", "40", "30"]
+    assert data_main(argv) == 0, capsys.readouterr().err
+    status, out = check_for(tmp_path / "ready", "data/features=omy", capsys=capsys)
+    assert status == 0, out
+    trains(tmp_path, tmp_path / "ready", "data/features=omy")

@@ -20,6 +20,7 @@ from upp.train import run_config
 GROUP_ROOTS = {
     "callbacks": "train",
     "data": "train",
+    "data/features": "train",
     "debug": "train",
     "experiment": "train",
     "hydra/launcher": "train",
@@ -38,6 +39,8 @@ GROUP_ROOTS = {
     "guard": "eval",
     "expert": "collect",
 }
+# Groups that exist only under another group's option (the feature map of data=lerobot).
+NEEDS_OVERRIDES = {"data/features": ["data=lerobot"]}
 # Groups placed at another package than their path in their root's defaults list.
 PACKAGES = {"eval/suite": "suite"}
 # Groups that are not real defaults-list groups of a root (hydra's own run-dir settings).
@@ -86,7 +89,9 @@ def test_option_composes_and_instantiates(group: str, option: str, tmp_path: Pat
         get_class(cfg.hydra.launcher._target_)
         return
     selector = f"{group}@{PACKAGES[group]}" if group in PACKAGES else group
-    composed = compose_config(root, [f"{selector}={option}"], output_dir=tmp_path)
+    composed = compose_config(
+        root, [*NEEDS_OVERRIDES.get(group, []), f"{selector}={option}"], output_dir=tmp_path
+    )
     cfg = OmegaConf.create(run_config(composed))  # every interpolation resolves
     if group in ("experiment", "debug"):
         return  # presets only override other groups, which are tested on their own and end-to-end

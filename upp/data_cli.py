@@ -20,7 +20,6 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
 from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
 from hydra.core.hydra_config import HydraConfig
@@ -34,8 +33,7 @@ from upp.data.feature_map import as_feature_map
 from upp.data.plan import Needs, ReadPlan, plan_reading
 from upp.data.reader import DatasetError, LeRobotReader
 from upp.data.synthetic import resolve_tasks
-from upp.data.windows import split_episodes
-from upp.prompt import TASKS
+from upp.data.windows import select_episodes, split_episodes
 
 
 def training_config(root: Path, overrides: Sequence[str]) -> DictConfig:
@@ -61,10 +59,7 @@ def _split_line(plan: ReadPlan, reader: LeRobotReader, cfg: DictConfig) -> str:
     tasks_cfg = cfg.data.get("tasks", "all")
     wanted = resolve_tasks(tasks_cfg if isinstance(tasks_cfg, str) else list(tasks_cfg))
     names = [s or t for s, t in zip(plan.skills, reader.episode_tasks(), strict=True)]
-    keep_unmapped = tasks_cfg == "all" and plan.prompt is None
-    chosen = np.array(
-        [e for e, t in enumerate(names) if t in wanted or (keep_unmapped and t not in TASKS)], np.int64
-    )
+    chosen = select_episodes(names, wanted, keep_unmapped=tasks_cfg == "all" and plan.prompt is None)
     if len(chosen) == 0:
         plan.problems.append(f"no episode has a task of data.tasks={list(wanted)}")
         return "episodes none kept"
@@ -88,7 +83,8 @@ def check_for(root: Path, overrides: Sequence[str], decode: bool = False) -> Rea
     policy = instantiate(cfg.model)
     needs = Needs.of_policy(policy)
     fmap = as_feature_map(cfg.data.get("features"))
-    plan = plan_reading(reader, fmap, needs)
+    image_hw = (int(cfg.data.image_height), int(cfg.data.image_width))
+    plan = plan_reading(reader, fmap, needs, image_hw=image_hw)
     split = _split_line(plan, reader, cfg)
     print(f"for {' '.join(overrides)} ({needs.what}); feature map: {fmap.describe()}")
     print(plan.report())

@@ -207,6 +207,7 @@ def test_object_presets_refuse_env_state_of_another_width(tmp_path, capsys):
     status, out = check_for(root, "experiment=cpu", capsys=capsys)
     assert status == 1 and "object poses 'observation.environment_state' is float32 [9]" in out
     assert "upp needs 24-D object poses" in out
+    assert "camera table  observation.images.table 64x48, resized to 128x96" in out  # the preset's images
     status, out = check_for(root, capsys=capsys)  # the tiny preset reads no object poses
     assert status == 0 and "objects observation.environment_state not read by this policy" in out
 

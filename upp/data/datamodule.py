@@ -41,9 +41,9 @@ from upp.data.windows import (
     collate_batch,
     pooled_normalization_stats,
     prompt_image_size,
+    select_episodes,
     split_episodes,
 )
-from upp.prompt import TASKS
 
 log = logging.getLogger(__name__)
 
@@ -190,7 +190,7 @@ class PushDataModule(L.LightningDataModule):
 
     def plan(self, reader: LeRobotReader) -> ReadPlan:
         """How ``reader``'s dataset is read for this module (and its policy, see :meth:`require`)."""
-        return plan_reading(reader, self.features, self.needs)
+        return plan_reading(reader, self.features, self.needs, image_hw=self.image_hw)
 
     def _load(self, root: Path, need_val: bool = True) -> _Source:
         """Validate ``root``, check it against the feature map and the policy's needs, put it on the
@@ -217,10 +217,8 @@ class PushDataModule(L.LightningDataModule):
             self.image_hw,
             raw_tasks=reader.episode_tasks(),
         )
-        keep_unmapped = self.all_tasks and table.goals is None
-        chosen = np.array(
-            [e for e, t in enumerate(table.tasks) if t in self.tasks or (keep_unmapped and t not in TASKS)],
-            dtype=np.int64,
+        chosen = select_episodes(
+            table.tasks, self.tasks, keep_unmapped=self.all_tasks and table.goals is None
         )
         if len(chosen) == 0:
             raise ValueError(

@@ -11,7 +11,6 @@ refuses a dataset with problems before it decodes anything.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -99,7 +98,13 @@ def _cameras(reader: LeRobotReader) -> list[str]:
     return [k for k, ft in reader.features.items() if ft["dtype"] in CAMERA_DTYPES]
 
 
-def _check_cameras(reader: LeRobotReader, fmap: FeatureMap, needs: Needs | None, plan: ReadPlan) -> None:
+def _check_cameras(
+    reader: LeRobotReader,
+    fmap: FeatureMap,
+    needs: Needs | None,
+    plan: ReadPlan,
+    image_hw: tuple[int, int] | None,
+) -> None:
     present = _cameras(reader)
     wanted = {ROLE_KEYS[r]: k for r, k in fmap.cameras.items()}
     needed = set(needs.cameras) if needs is not None else set(wanted)
@@ -126,11 +131,20 @@ def _check_cameras(reader: LeRobotReader, fmap: FeatureMap, needs: Needs | None,
             continue
         plan.cameras[upp_key] = src
         stored = " (images inside the parquet)" if ft["dtype"] == "image" else ""
-        plan.notes.append(f"camera {role:<6} {src} {shape[1]}x{shape[0]}{stored}")
+        plan.notes.append(f"camera {role:<6} {src} {shape[1]}x{shape[0]}{stored}{_resize(shape, image_hw)}")
     for src in fmap.ignored_cameras(present):
         plan.notes.append(
             f"camera {src} IGNORED (no role reads it; map it with data.features.cameras.<table|wrist>)"
         )
+
+
+def _resize(shape: list[int], image_hw: tuple[int, int] | None) -> str:
+    """How the frames are cached for training: ``", resized to WxH"`` (and a stretched aspect)."""
+    if image_hw is None or tuple(shape[:2]) == tuple(image_hw):
+        return ""
+    (h, w), (th, tw) = shape[:2], image_hw
+    stretch = abs((w / h) / (tw / th) - 1.0) > 0.01
+    return f", resized to {tw}x{th}" + (" (aspect ratio changes: stretched, not cropped)" if stretch else "")
 
 
 def _check_vector(
@@ -248,24 +262,18 @@ def _check_fps(reader: LeRobotReader, fmap: FeatureMap, plan: ReadPlan) -> None:
 
 
 def plan_reading(
-    reader: LeRobotReader, fmap: FeatureMap, needs: Needs | None = None, control_fps: float = keys.FPS
+    reader: LeRobotReader,
+    fmap: FeatureMap,
+    needs: Needs | None = None,
+    control_fps: float = keys.FPS,
+    image_hw: tuple[int, int] | None = None,
 ) -> ReadPlan:
     """The :class:`ReadPlan` of ``reader``'s dataset for a policy with ``needs`` (None: read what
-    is mapped and present, as a standalone DataModule does)."""
+    is mapped and present, as a standalone DataModule does), its frames cached at ``image_hw``."""
     plan = ReadPlan(reader.root, float(reader.fps), float(control_fps))
-    _check_cameras(reader, fmap, needs, plan)
+    _check_cameras(reader, fmap, needs, plan, image_hw)
     _check_lowdim(reader, fmap, needs, plan)
     _check_prompt(reader, fmap, needs, plan)
     _check_tasks(reader, fmap, needs, plan)
     _check_fps(reader, fmap, plan)
     return plan
-
-
-def skills_kept(plan: ReadPlan, tasks: Sequence[str], everything: bool) -> list[int]:
-    """Episodes to train on: those whose skill is in ``tasks``; with ``everything`` (``data.tasks=all``
-    for a policy that reads no prompt) also those whose task maps to no skill."""
-    return [
-        e
-        for e, s in enumerate(plan.skills)
-        if (s in tasks) or (everything and s is None and plan.prompt is None)
-    ]

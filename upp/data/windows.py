@@ -124,9 +124,14 @@ def build_episode_table(
     )
 
 
-def select_episodes(table: EpisodeTable, tasks: Sequence[str]) -> np.ndarray:
-    """Indices of the episodes whose task is in ``tasks``."""
-    return np.array([e for e, t in enumerate(table.tasks) if t in set(tasks)], dtype=np.int64)
+def select_episodes(names: Sequence[str], tasks: Sequence[str], keep_unmapped: bool = False) -> np.ndarray:
+    """Indices of the episodes whose skill (``names[e]``, :attr:`EpisodeTable.tasks`) is in ``tasks``;
+    with ``keep_unmapped`` also those whose task string maps to no skill (``data.tasks=all`` for a
+    policy that reads no prompt)."""
+    wanted = set(tasks)
+    return np.array(
+        [e for e, t in enumerate(names) if t in wanted or (keep_unmapped and t not in TASKS)], dtype=np.int64
+    )
 
 
 def split_episodes(

@@ -289,3 +289,16 @@ def test_three_episodes_of_three_skills_keep_one_for_validation(tmp_path, caplog
     one = foreign.upp_dataset_at_fps(tmp_path / "one", 10, [1.0])
     with pytest.raises(ValueError, match=r"set data.val_fraction=0 to train without validation"):
         PushDataModule(one, val_fraction=0.1, num_workers=0, **_small(tmp_path)).setup("fit")
+
+
+def test_a_camera_the_policy_reads_must_be_mapped_and_unread_ones_are_not_decoded(tmp_path, capsys):
+    status, out = check_for(LEROBOT_FIXTURE, "data.features.cameras.wrist=null", capsys=capsys)
+    assert status == 1 and "reads the wrist camera, which data.features.cameras.wrist does not map" in out
+    assert "camera observation.images.wrist IGNORED" in out
+    dm = PushDataModule(LEROBOT_FIXTURE, val_fraction=0.0, num_workers=0, **_small(tmp_path))
+    dm.require(Needs(cameras=(), env_state=True, prompt=False, goal_image=False))  # an object-pose policy
+    dm.setup("fit")
+    batch = next(iter(dm.train_dataloader()))
+    assert not any(k.startswith("observation.images.") for k in batch) and keys.GOAL not in batch
+    assert batch[keys.ENV_STATE].shape == (4, 2, keys.ENV_STATE_DIM)
+    assert not list((tmp_path / "cache").rglob("*.u8"))  # no camera decoded

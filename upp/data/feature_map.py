@@ -31,8 +31,8 @@ class FeatureMap:
     """Dataset keys of upp's inputs.
 
     Args:
-        cameras: role (``table`` / ``wrist``) -> dataset camera key. The prompt's pixels and the
-            goal image refer to the ``table`` camera. A camera of the dataset not named here is
+        cameras: role (``table`` / ``wrist``) -> dataset camera key (null: the dataset has none).
+            The prompt's pixels and the goal image refer to the ``table`` camera. A camera of the dataset not named here is
             *ignored*, and reported as such (``upp-data check``, the training log).
         state, action: dataset keys of the EE pose observation and action (7-D, upp's convention).
         env_state: dataset key of the object poses (``keys.ENV_STATE_DIM`` wide), or None.
@@ -52,7 +52,7 @@ class FeatureMap:
     resample: bool = True
 
     def __post_init__(self) -> None:
-        cameras = dict(self.cameras or {})
+        cameras = {r: k for r, k in dict(self.cameras or {}).items() if k is not None}  # null: no such camera
         unknown = sorted(set(cameras) - set(ROLES))
         if unknown:
             raise ValueError(f"data.features.cameras: roles must be among {list(ROLES)}, got {unknown}")

@@ -132,6 +132,12 @@ def _check_cameras(
         plan.cameras[upp_key] = src
         stored = " (images inside the parquet)" if ft["dtype"] == "image" else ""
         plan.notes.append(f"camera {role:<6} {src} {shape[1]}x{shape[0]}{stored}{_resize(shape, image_hw)}")
+    for upp_key in sorted(needed - set(wanted)):
+        role = upp_key.rsplit(".", 1)[-1]
+        plan.problems.append(
+            f"{needs.what if needs else 'the policy'} reads the {role} camera, which "
+            f"data.features.cameras.{role} does not map; the dataset's cameras are {present}"
+        )
     for src in fmap.ignored_cameras(present):
         plan.notes.append(
             f"camera {src} IGNORED (no role reads it; map it with data.features.cameras.<table|wrist>)"

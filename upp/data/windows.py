@@ -249,8 +249,8 @@ class WindowDataset(Dataset):
         if len(episodes) == 0:
             raise ValueError("a window dataset needs at least one episode")
         missing = [k for k in (keys.STATE, keys.ACTION) if k not in arrays]
-        if missing or not frames:
-            raise KeyError(f"window dataset is missing {missing or 'every camera'}")
+        if missing:
+            raise KeyError(f"window dataset is missing {missing}")
         unknown = sorted(set(frames) - set(keys.CAMERAS))
         if unknown:
             raise KeyError(f"frames must be among {list(keys.CAMERAS)}, got {unknown}")

@@ -85,3 +85,21 @@ def test_lerobot_loads_an_annotated_dataset(tmp_path):
     last = ds[len(ds) - 1]
     assert last["task"] == "grouping"
     np.testing.assert_array_equal(last[keys.PROMPT].numpy(), [13.0, 20.0, 30.0, 40.0])
+
+
+def test_lerobot_loads_the_foreign_fixtures(tmp_path):
+    """The rewritten fixtures of ``tests/data/foreign.py`` are LeRobot's layout: LeRobot opens them
+    (images stored in the parquet decoded by LeRobot itself; renamed and extra cameras listed)."""
+    from tests.data import foreign
+
+    img = foreign.images_in_parquet(foreign.copy_fixture(tmp_path / "img"))
+    item = lerobot_dataset.LeRobotDataset("upp/img", root=img)[7]  # episode 1, frame 1: grey 25
+    assert item[keys.IMAGE_TABLE].shape == (3, 48, 64)
+    assert abs(float(item[keys.IMAGE_TABLE].mean()) * 255 - 25) < 3
+    omy = foreign.rename_features(
+        foreign.copy_fixture(tmp_path / "omy"), {keys.IMAGE_TABLE: "observation.images.cam_scene1"}
+    )
+    foreign.copy_camera(omy, "observation.images.cam_scene1", "observation.images.cam_scene2")
+    foreign.set_tasks(omy, ["push a", "group b", "push c", "separate d"])
+    ds = lerobot_dataset.LeRobotDataset("upp/omy", root=omy)
+    assert "observation.images.cam_scene2" in ds.meta.video_keys and ds[0]["task"] == "push a"

@@ -102,4 +102,5 @@ def test_lerobot_loads_the_foreign_fixtures(tmp_path):
     foreign.copy_camera(omy, "observation.images.cam_scene1", "observation.images.cam_scene2")
     foreign.set_tasks(omy, ["push a", "group b", "push c", "separate d"])
     ds = lerobot_dataset.LeRobotDataset("upp/omy", root=omy)
-    assert "observation.images.cam_scene2" in ds.meta.video_keys and ds[0]["task"] == "push a"
+    assert "observation.images.cam_scene2" in ds.meta.video_keys
+    assert ds.meta.tasks.index[int(ds.hf_dataset[0]["task_index"])] == "push a"

@@ -3,15 +3,20 @@ frame caches, training windows, statistics, the DataModule. It imports neither t
 evaluation; collection is ``upp.collect``. Reference: docs/data.md."""
 
 __all__ = [
+    "annotate",
     "atomic",
     "cache",
     "checks",
     "cli",
     "datamodule",
+    "derive",
     "episode",
     "episodes_table",
+    "feature_map",
     "layout",
+    "plan",
     "reader",
+    "resample",
     "sampler",
     "stats",
     "synthetic",

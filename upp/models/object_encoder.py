@@ -44,7 +44,6 @@ diagnosis found".
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -52,8 +51,9 @@ import torch
 from torch import Tensor, nn
 
 from upp import keys
-from upp.camera import back_project_normalized, look_at_rotation, project_normalized
+from upp.camera import back_project_normalized, project_normalized
 from upp.models.lowdim_encoder import EnvStateEncoder
+from upp.models.table_projection import camera_tensors
 from upp.prompt import GOAL_DIM, task_index
 
 OBJECT_TOKEN_FEATURES = 7  # without the EE-relative offsets (2 more with ee_relative_scale_m)
@@ -112,37 +112,8 @@ class ObjectTokenEncoder(EnvStateEncoder):
             raise ValueError(
                 f"workspace bounds must be (lo, hi) with hi > lo, got x={workspace_x_m}, y={workspace_y_m}"
             )
-        if dataclasses.is_dataclass(camera):  # an instantiated upp.camera.CameraConfig
-            camera = dataclasses.asdict(camera)
-        if not isinstance(camera, Mapping):
-            raise TypeError(f"camera must be a mapping or a CameraConfig, got {type(camera).__name__}")
-        need = (
-            "pos_m",
-            "lookat_m",
-            "up",
-            "fx_px",
-            "fy_px",
-            "cx_px",
-            "cy_px",
-            "ref_width_px",
-            "ref_height_px",
-        )
-        missing = [k for k in need if k not in camera]
-        if missing:
-            raise KeyError(f"camera calibration is missing {missing}; got {sorted(camera)}")
-        rot = look_at_rotation(
-            np.asarray(camera["pos_m"], dtype=np.float64),
-            np.asarray(camera["lookat_m"], dtype=np.float64),
-            np.asarray(camera["up"], dtype=np.float64),
-        )  # (3, 3) columns: camera right, down, forward in the world
-        w, h = float(camera["ref_width_px"]), float(camera["ref_height_px"])
-        # Normalized pinhole: u / W = (fx / W) x_c / z_c + cx / W (resolution independent).
-        focal = [float(camera["fx_px"]) / w, float(camera["fy_px"]) / h]
-        centre = [float(camera["cx_px"]) / w, float(camera["cy_px"]) / h]
-        self.register_buffer("rot_cam_to_world", torch.tensor(rot, dtype=torch.float32))
-        self.register_buffer("camera_pos_m", torch.tensor(camera["pos_m"], dtype=torch.float32))
-        self.register_buffer("focal", torch.tensor(focal, dtype=torch.float32))  # (2,)
-        self.register_buffer("centre", torch.tensor(centre, dtype=torch.float32))  # (2,)
+        for name, value in camera_tensors(camera).items():  # the table camera's calibration
+            self.register_buffer(name, value)
         self.register_buffer("ws_mid", torch.tensor(bounds.mean(1), dtype=torch.float32))  # (2,)
         self.register_buffer("ws_half", torch.tensor((bounds[:, 1] - bounds[:, 0]) / 2, dtype=torch.float32))
         self.point_height_m = float(point_height_m)
@@ -241,8 +212,13 @@ class ObjectTokenEncoder(EnvStateEncoder):
         return {keys.ENV_STATE: poses.reshape(b, t, n * 4)}
 
     def forward(self, batch: Mapping[str, Tensor], goal: Tensor | None = None) -> Tensor:
+        return self.tokens(batch[keys.ENV_STATE].float(), batch, goal)
+
+    def tokens(self, env_state: Tensor, batch: Mapping[str, Tensor], goal: Tensor | None = None) -> Tensor:
+        """Tokens of the poses ``env_state`` (B, T, MAX_OBJECTS * 4) in robot units, with the raw EE
+        state from ``batch`` where the features need it."""
         ee = batch.get(keys.STATE_RAW) if self.reads_raw_state else None
-        feats = self.object_features(batch[keys.ENV_STATE].float(), ee, goal)  # (B, T, N, F)
+        feats = self.object_features(env_state, ee, goal)  # (B, T, N, F)
         if self.layout == "flat":
             return self.mlp(feats.flatten(2))  # (B, T, out_dim)
         return self.mlp(feats)  # (B, T, N, out_dim)

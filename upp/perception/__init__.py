@@ -1,0 +1,1 @@
+"""Perception trained with the simulator's privileged state: the block detector's training and evaluation."""

@@ -1,0 +1,65 @@
+"""A camera-only policy from an object-pose policy and a trained block detector.
+
+The object-pose policy (``model/encoder=objects``: ObjectTokenEncoder) reads the simulator's object
+poses; the composed one reads the table image instead: its encoder becomes a
+:class:`~upp.models.detected_encoder.DetectedObjectEncoder` with the same calibration, features and
+weights, and the detector's weights go into the checkpoint (self-contained: no detector path is
+needed to load it). The checkpoint holds the EMA weights only, like a shipped one, and loads with
+``upp-eval checkpoint=...``, ``upp-export`` and the runtime. Command: ``scripts/camera_policy.py``.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+from upp.checkpoint import atomic_torch_save, load_checkpoint_file
+from upp.fileio import file_sha256
+from upp.perception.training import load_detector
+from upp.weights import resolve_policy_path
+
+OBJECT_ENCODER = "upp.models.object_encoder.ObjectTokenEncoder"
+DETECTED_ENCODER = "upp.models.detected_encoder.DetectedObjectEncoder"
+
+
+def compose_camera_policy(policy_path: str | Path, detector_path: str | Path, out: str | Path) -> dict:
+    """Write the camera-only checkpoint ``out``; returns what it records about its sources."""
+    src = resolve_policy_path(policy_path)
+    if not src.is_file():
+        raise FileNotFoundError(f"policy checkpoint {str(src)!r} does not exist")
+    ckpt = load_checkpoint_file(src)
+    if not isinstance(ckpt, dict) or "upp_config" not in ckpt:
+        raise ValueError(f"{src} is not a upp-train checkpoint")
+    encoder = ckpt["upp_config"]["model"]["encoder"]
+    if encoder.get("_target_") != OBJECT_ENCODER:
+        raise ValueError(f"{src} has encoder {encoder.get('_target_')!r}; this needs {OBJECT_ENCODER!r}")
+    detector, meta = load_detector(detector_path)
+    cfg = copy.deepcopy(ckpt["upp_config"])
+    cfg["model"]["encoder"] = {**encoder, "_target_": DETECTED_ENCODER, "detector": detector.config()}
+    cfg["task_name"] = f"{cfg.get('task_name', 'policy')}_camera"
+    state = {k: v for k, v in ckpt["state_dict"].items() if k.startswith("ema.module.")}
+    if not state:
+        raise ValueError(f"{src} has no EMA weights (ema.module.*)")
+    for k, v in detector.state_dict().items():
+        state[f"ema.module.encoder.detector.{k}"] = v
+    sources = {
+        "policy": str(policy_path),
+        "policy_sha256": file_sha256(src),
+        "detector": str(detector_path),
+        "detector_sha256": file_sha256(detector_path),
+        "detector_val": meta.get("val"),
+    }
+    kept = {
+        k: ckpt[k] for k in ("global_step", "epoch", "pytorch-lightning_version", "upp_policy") if k in ckpt
+    }
+    atomic_torch_save(
+        {
+            **kept,
+            "state_dict": state,
+            "upp_config": cfg,
+            "upp_shipped": {"weights": "ema"},
+            "upp_camera": sources,
+        },
+        out,
+    )
+    return sources

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -88,6 +88,10 @@ class PushDataModule(L.LightningDataModule):
         seed: split seed and shuffling seed.
         cache_root: where frame caches live (one sub-folder per dataset).
         extra_roots: more dataset folders trained on together with ``root`` (same split rules).
+        env_state_source: where ``ENV_STATE`` comes from instead of the dataset's column: a callable
+            ``(reader, table_frames, cache_dir) -> (N, MAX_OBJECTS * 4)`` array, e.g. the poses a
+            block detector sees in the table frames (``upp.perception.detections.DetectedEnvState``),
+            so that an object-pose policy trains on what it will read camera-only. None: the column.
     """
 
     def __init__(
@@ -104,6 +108,7 @@ class PushDataModule(L.LightningDataModule):
         seed: int = 0,
         cache_root: str | Path = "outputs/cache",
         extra_roots: Sequence[str | Path] = (),
+        env_state_source: Callable[[LeRobotReader, FrameCache, Path], np.ndarray] | None = None,
     ) -> None:
         super().__init__()
         check_data_args(
@@ -130,6 +135,9 @@ class PushDataModule(L.LightningDataModule):
             raise ValueError(
                 f"dataset folders must be distinct, got root={root} extra_roots={list(extra_roots)}"
             )
+        if env_state_source is not None and not callable(env_state_source):
+            raise TypeError(f"env_state_source must be callable or None, got {env_state_source!r}")
+        self.env_state_source = env_state_source
         self.cache_root = Path(cache_root)
         self.cache_dir = default_cache_dir(self.root, self.cache_root)
         self.train_set: Dataset | None = None
@@ -175,6 +183,16 @@ class PushDataModule(L.LightningDataModule):
         frames = {
             cam: FrameCache.build_or_load(reader, cam, *self.image_hw, cache_dir) for cam in keys.CAMERAS
         }
+        if self.env_state_source is not None:
+            env_state = np.asarray(
+                self.env_state_source(reader, frames[keys.IMAGE_TABLE], cache_dir), dtype=np.float32
+            )
+            if env_state.shape != columns[keys.ENV_STATE].shape:
+                raise ValueError(
+                    f"env_state_source gave {env_state.shape} for {root}, expected "
+                    f"{columns[keys.ENV_STATE].shape} (one row of {keys.ENV_STATE!r} per frame)"
+                )
+            columns[keys.ENV_STATE] = env_state
         return _Source(root, columns, table, frames, train, val)
 
     @property

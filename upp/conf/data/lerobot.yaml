@@ -21,3 +21,7 @@ image_height: ${shape.image_height}
 image_width: ${shape.image_width}
 seed: ${seed}
 cache_root: ${paths.outputs_dir}/cache
+# Where observation.environment_state comes from: null, the dataset's column (the simulator's
+# poses); or a callable, e.g. the poses a block detector sees in the table frames
+# (experiment=cpu_detected), so an object-pose policy learns from what it reads camera-only.
+env_state_source: null

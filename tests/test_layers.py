@@ -62,6 +62,7 @@ LAYERS: list[dict[str, tuple[str, ...]]] = [
             "upp.data_cli",
             "upp.structured",
             "upp.conf",
+            "upp.perception",
         )
     },
 ]

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -104,6 +104,11 @@ class PushDataModule(L.LightningDataModule):
         seed: split seed and shuffling seed.
         cache_root: where frame caches live (one sub-folder per dataset).
         extra_roots: more dataset folders trained on together with ``root`` (same split rules).
+        env_state_source: where ``ENV_STATE`` comes from instead of the dataset's column: a callable
+            ``(reader, table_frames, cache_dir) -> (N, MAX_OBJECTS * 4)`` array (one row per frame
+            of the dataset, at its own fps), e.g. the poses a block detector sees in the table
+            frames (``upp.perception.detections.DetectedEnvState``), so that an object-pose policy
+            trains on what it will read camera-only. None: the column.
         features: the dataset feature map (``conf/data/features``, :mod:`upp.data.feature_map`):
             which dataset keys hold upp's inputs, task-string rules, resampling.
 
@@ -127,6 +132,7 @@ class PushDataModule(L.LightningDataModule):
         seed: int = 0,
         cache_root: str | Path = "outputs/cache",
         extra_roots: Sequence[str | Path] = (),
+        env_state_source: Callable[[LeRobotReader, FrameCache, Path], np.ndarray] | None = None,
         features: FeatureMap | Mapping | None = None,
     ) -> None:
         super().__init__()
@@ -157,6 +163,9 @@ class PushDataModule(L.LightningDataModule):
             raise ValueError(
                 f"dataset folders must be distinct, got root={root} extra_roots={list(extra_roots)}"
             )
+        if env_state_source is not None and not callable(env_state_source):
+            raise TypeError(f"env_state_source must be callable or None, got {env_state_source!r}")
+        self.env_state_source = env_state_source
         self.cache_root = Path(cache_root)
         self.cache_dir = default_cache_dir(self.root, self.cache_root)
         self.train_set: Dataset | None = None
@@ -236,7 +245,32 @@ class PushDataModule(L.LightningDataModule):
             cam: FrameCache.build_or_load(reader, src, *self.image_hw, cache_dir)
             for cam, src in plan.cameras.items()
         }
+        if self.env_state_source is not None and keys.ENV_STATE in columns:
+            columns[keys.ENV_STATE] = self._source_env_state(
+                self.env_state_source, reader, timeline, frames, cache_dir
+            )
         return _Source(root, columns, table, frames, train, val, timeline)
+
+    def _source_env_state(
+        self,
+        source: Callable[[LeRobotReader, FrameCache, Path], np.ndarray],
+        reader: LeRobotReader,
+        timeline: Timeline,
+        frames: Mapping[str, FrameCache],
+        cache_dir: Path,
+    ) -> np.ndarray:
+        """``env_state_source``'s object poses on the control timeline (from the table frames)."""
+        table = frames.get(keys.IMAGE_TABLE) or FrameCache.build_or_load(
+            reader, self.features.cameras["table"], *self.image_hw, cache_dir
+        )
+        env_state = np.asarray(source(reader, table, cache_dir), dtype=np.float32)
+        want = (reader.num_frames, keys.ENV_STATE_DIM)
+        if env_state.shape != want:
+            raise ValueError(
+                f"env_state_source gave {env_state.shape} for {reader.root}, expected {want} "
+                f"(one row of {keys.ENV_STATE!r} per frame)"
+            )
+        return env_state if timeline.identity else interpolate(env_state, timeline.obs_pos, "objects")
 
     @staticmethod
     def _read_columns(

@@ -104,3 +104,15 @@ def eval_main() -> None:
 def export_main() -> None:
     _check_config_dir()
     _export()
+
+
+@hydra.main(config_path=CONFIG_DIR, config_name="gui", version_base="1.3")
+def _gui(cfg: DictConfig) -> None:
+    from upp.gui.app import gui
+
+    gui(cfg)
+
+
+def gui_main() -> None:
+    _check_config_dir()
+    _gui()

@@ -80,6 +80,22 @@ def _pixel(name: str, value: Any, size: tuple[int, int]) -> Pixel:
     return x, y
 
 
+def check_pixel(name: str, value: Any, image_size: tuple[int, int]) -> Pixel:
+    """``value`` as a finite pixel (x, y) in ``[0, W] x [0, H]`` of an image of ``image_size =
+    (width, height)``, checked as a prompt checks u1 and u2 (ValueError naming ``name`` otherwise)."""
+    return _pixel(name, value, _image_size(image_size))
+
+
+def resize_pixel(u: Pixel, from_size: tuple[int, int], to_size: tuple[int, int]) -> Pixel:
+    """Pixel ``u`` of a ``from_size = (width, height)`` image on that image resized to ``to_size``:
+    each axis scaled by the ratio of the sizes ((0, 0) stays the top-left corner), clamped against
+    rounding only. What :meth:`Prompt.resized` does to u1 and u2."""
+    fw, fh = _image_size(from_size)
+    w, h = _image_size(to_size)
+    sx, sy = w / fw, h / fh
+    return (min(float(u[0]) * sx, w), min(float(u[1]) * sy, h))
+
+
 def _shortened(u1: Pixel, u2: Pixel, size: tuple[int, int]) -> Pixel:
     """u2 moved towards u1 (in the image) along their segment until it lies in the image too."""
     dx, dy = u2[0] - u1[0], u2[1] - u1[1]
@@ -145,13 +161,9 @@ class Prompt:
 
     def resized(self, new_size: tuple[int, int]) -> Prompt:
         """The same prompt on the image resized to ``new_size = (width, height)``."""
-        w, h = size = _image_size(new_size)
-        sx, sy = w / self.image_size[0], h / self.image_size[1]
-
-        def scale(u: Pixel) -> Pixel:  # clamped against rounding only
-            return (min(u[0] * sx, w), min(u[1] * sy, h))
-
-        return Prompt(self.task, scale(self.u1), scale(self.u2), size)
+        size = _image_size(new_size)
+        u1, u2 = (resize_pixel(u, self.image_size, size) for u in (self.u1, self.u2))
+        return Prompt(self.task, u1, u2, size)
 
     def cropped(self, left: int, top: int, width: int, height: int) -> Prompt:
         """The same prompt on the crop ``[left, left + width) x [top, top + height)``.

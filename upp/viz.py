@@ -18,7 +18,7 @@ import av
 import cv2
 import numpy as np
 
-from upp.prompt import Prompt
+from upp.prompt import Prompt, check_pixel, resize_pixel
 
 U1_RGB = (30, 90, 255)
 U2_RGB = (40, 200, 60)
@@ -51,18 +51,33 @@ def draw_prompt(image: np.ndarray, prompt: Prompt) -> np.ndarray:
     h, w = img.shape[:2]
     p = prompt if tuple(prompt.image_size) == (w, h) else prompt.resized((w, h))
     s = _scale(img)
-    radius = round(4 * s * (1 << _SUBPIXEL_BITS))
     u1, u2 = _fixed(p.u1), _fixed(p.u2)
     if p.task == "singulation":
         cv2.arrowedLine(
             img, tuple(u1), tuple(u2), U2_RGB, round(2 * s), cv2.LINE_AA, _SUBPIXEL_BITS, tipLength=0.25
         )
     else:
-        cv2.circle(img, tuple(u2), radius, (255, 255, 255), round(2 * s) + 1, cv2.LINE_AA, _SUBPIXEL_BITS)
-        cv2.circle(img, tuple(u2), radius, U2_RGB, -1, cv2.LINE_AA, _SUBPIXEL_BITS)
-    cv2.circle(img, tuple(u1), radius, (255, 255, 255), round(2 * s) + 1, cv2.LINE_AA, _SUBPIXEL_BITS)
-    cv2.circle(img, tuple(u1), radius, U1_RGB, -1, cv2.LINE_AA, _SUBPIXEL_BITS)
+        _dot(img, u2, U2_RGB)
+    _dot(img, u1, U1_RGB)
     return img
+
+
+def draw_u1(image: np.ndarray, u1: tuple[float, float], image_size: tuple[int, int]) -> np.ndarray:
+    """A copy of ``image`` with only u1 drawn, exactly as :func:`draw_prompt` draws it (a prompt
+    whose second point is not clicked yet). ``u1`` is a pixel of an ``image_size = (width,
+    height)`` image, scaled to this image's size as prompts are."""
+    img = _check_image(image)
+    h, w = img.shape[:2]
+    _dot(img, _fixed(resize_pixel(check_pixel("u1", u1, image_size), image_size, (w, h))), U1_RGB)
+    return img
+
+
+def _dot(img: np.ndarray, centre: np.ndarray, rgb: tuple[int, int, int]) -> None:
+    """A prompt point in place: a filled ``rgb`` disc with a white rim at cv2 fixed-point ``centre``."""
+    s = _scale(img)
+    radius = round(4 * s * (1 << _SUBPIXEL_BITS))
+    cv2.circle(img, tuple(centre), radius, (255, 255, 255), round(2 * s) + 1, cv2.LINE_AA, _SUBPIXEL_BITS)
+    cv2.circle(img, tuple(centre), radius, rgb, -1, cv2.LINE_AA, _SUBPIXEL_BITS)
 
 
 def draw_path(

@@ -35,11 +35,15 @@ def test_clicks_become_the_prompt_on_the_policy_image():
 
 def test_bad_clicks_are_refused_with_the_reason():
     d = PromptDraft(PAGE, "displacement")
-    with pytest.raises(ValueError, match=r"click outside the table image: u1=\(-3.0, 10.0\) lies outside the 640x480"):
+    with pytest.raises(
+        ValueError, match=r"click outside the table image: u1=\(-3.0, 10.0\) lies outside the 640x480"
+    ):
         d.click(-3.0, 10.0, PAGE)
     with pytest.raises(ValueError, match="click was made on a 320x240 image"):
         d.click(10.0, 10.0, (320, 240))
-    with pytest.raises(ValueError, match=r"run needs a prompt: click u1 \(the object to push\), u2 \(the table point"):
+    with pytest.raises(
+        ValueError, match=r"run needs a prompt: click u1 \(the object to push\), u2 \(the table point"
+    ):
         d.prompt(POLICY)
     d.click(10.0, 10.0, PAGE)
     with pytest.raises(ValueError, match=r"click u2 \(the table point to push it to\)"):
@@ -70,7 +74,9 @@ def test_the_overlay_is_upp_viz_drawing():
     one = d.overlay(img)
     assert np.array_equal(one, draw_u1(img, (100.25, 200.5), PAGE))
     d.click(500.0, 50.0, PAGE)
-    assert np.array_equal(d.overlay(img), draw_prompt(img, Prompt("singulation", (100.25, 200.5), (500.0, 50.0), PAGE)))
+    assert np.array_equal(
+        d.overlay(img), draw_prompt(img, Prompt("singulation", (100.25, 200.5), (500.0, 50.0), PAGE))
+    )
     # u1 alone is drawn as draw_prompt draws it: the same pixels around u1, nothing elsewhere.
     far = draw_prompt(img, Prompt("displacement", (100.25, 200.5), (600.0, 40.0), PAGE))
     near = (slice(170, 230), slice(70, 130))
@@ -86,7 +92,7 @@ def test_the_overlay_is_upp_viz_drawing():
 def test_display_size_keeps_the_aspect_ratio_exactly():
     assert display_size(POLICY, 480) == PAGE
     assert display_size((320, 240), 480) == PAGE
-    with pytest.raises(ValueError, match="display_height_px=500 must .* a multiple of 3"):
+    with pytest.raises(ValueError, match=r"display_height_px=500 must .* \(a multiple of 3 keeps"):
         display_size((128, 96), 500)
 
 
@@ -96,7 +102,7 @@ def test_run_settings_name_the_bad_value():
     assert s == RunSettings(cfg_scale=3.0, t_exec=4, max_steps=30, speed=1.0)
     with pytest.raises(ValueError, match="T_exec must be an integer >= 1, got 0"):
         RunSettings.parse({"t_exec": 0}, defaults)
-    with pytest.raises(ValueError, match="speed must be .* >= 0.0, got -1"):
+    with pytest.raises(ValueError, match=r"speed must be .* >= 0.0, got -1"):
         RunSettings.parse({"speed": -1}, defaults)
     with pytest.raises(ValueError, match="cfg_scale must be a finite"):
         RunSettings.parse({"cfg_scale": float("nan")}, defaults)

@@ -18,7 +18,9 @@ from upp.gui.session import SessionConfig
 def session_config(cfg: DictConfig) -> SessionConfig:
     """The session's settings from the config; errors name the key."""
     names = {f.name for f in dataclasses.fields(SessionConfig)} - {"run"}
-    values: dict[str, Any] = {k: OmegaConf.to_object(cfg[k]) if OmegaConf.is_config(cfg[k]) else cfg[k] for k in names}
+    values: dict[str, Any] = {
+        k: OmegaConf.to_object(cfg[k]) if OmegaConf.is_config(cfg[k]) else cfg[k] for k in names
+    }
     run = RunSettings.parse(OmegaConf.to_container(cfg.run), RunSettings())
     return SessionConfig(**values, run=run)
 

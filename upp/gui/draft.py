@@ -96,4 +96,3 @@ class PromptDraft:
             "display_size": list(self.display_size),
             "roles": ROLES[self.task],
         }
-

@@ -159,7 +159,9 @@ def _finite(errors: Mapping[str, float]) -> dict[str, float | None]:
     return {k: (float(v) if math.isfinite(v) else None) for k, v in errors.items()}
 
 
-def _ending(info: Mapping[str, Any], terminated: bool, truncated: bool, limit: int, bound: int) -> tuple[str, str]:
+def _ending(
+    info: Mapping[str, Any], terminated: bool, truncated: bool, limit: int, bound: int
+) -> tuple[str, str]:
     if info["success"]:
         return "success", f"goal reached at tick {info['tick']}"
     if info.get("failure"):
@@ -167,4 +169,3 @@ def _ending(info: Mapping[str, Any], terminated: bool, truncated: bool, limit: i
     if truncated or limit >= bound:
         return "timeout", f"the time bound of {bound} ticks passed"
     return "timeout", f"max_steps={limit} reached"
-

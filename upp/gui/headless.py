@@ -54,29 +54,40 @@ def chromium(user_data_dir: str | os.PathLike[str], window: tuple[int, int] = (1
 
     options = webdriver.ChromeOptions()
     options.binary_location = _find("UPP_CHROMIUM", CHROMIUM_CANDIDATES, "Chromium")
-    for flag in (*CHROMIUM_FLAGS, f"--user-data-dir={user_data_dir}", f"--window-size={window[0]},{window[1]}"):
+    for flag in (
+        *CHROMIUM_FLAGS,
+        f"--user-data-dir={user_data_dir}",
+        f"--window-size={window[0]},{window[1]}",
+    ):
         options.add_argument(flag)
     service = Service(executable_path=_find("UPP_CHROMEDRIVER", DRIVER_CANDIDATES, "chromedriver"))
     return webdriver.Chrome(service=service, options=options)
 
 
-def start_server(args: list[str], log_path: Path, timeout_s: float = 180.0) -> tuple[subprocess.Popen, str]:
-    """Start ``python -m upp.gui port=0 <args>`` with its output in ``log_path``; returns the process
-    and the page's URL once the server says where it serves (RuntimeError with the log otherwise)."""
-    log = open(log_path, "wb")  # noqa: SIM115 (the child writes it for its whole life)
-    proc = subprocess.Popen([sys.executable, "-m", "upp.gui", "port=0", *args], stdout=log, stderr=subprocess.STDOUT)
-    log.close()
+def spawn_server(args: list[str], log_path: Path) -> subprocess.Popen:
+    """Start ``python -m upp.gui port=0 <args>`` with its output in ``log_path`` (see :func:`server_url`)."""
+    with open(log_path, "wb") as log:  # the child keeps its own descriptor
+        return subprocess.Popen(
+            [sys.executable, "-m", "upp.gui", "port=0", *args], stdout=log, stderr=subprocess.STDOUT
+        )
+
+
+def server_url(proc: subprocess.Popen, log_path: Path, timeout_s: float = 180.0) -> str:
+    """The page's URL once the server says where it serves; RuntimeError with the log (and the
+    server killed) when it exits or says nothing in ``timeout_s``."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         match = re.search(r"upp-gui: serving on (http://\S+)", log_path.read_text(errors="replace"))
         if match:
-            return proc, match.group(1)
+            return match.group(1)
         if proc.poll() is not None:
             break
         time.sleep(0.1)
     proc.kill()
     proc.wait()
-    raise RuntimeError(f"upp-gui did not start (exit {proc.returncode}):\n{log_path.read_text(errors='replace')}")
+    raise RuntimeError(
+        f"upp-gui did not start (exit {proc.returncode}):\n{log_path.read_text(errors='replace')}"
+    )
 
 
 class Page:
@@ -117,7 +128,7 @@ class Page:
     def click_image(self, x: float, y: float) -> None:
         """Click at displayed-image pixel (x, y) of the table image ((0, 0) its top-left corner;
         WebDriver moves by whole CSS pixels from the element's centre, so the click lands within
-        half a pixel of it; outside the image it lands on the frame around it)."""
+        a pixel of it; outside the image it lands on the frame around it)."""
         from selenium.webdriver.common.action_chains import ActionChains
 
         img = self.element("table")

@@ -125,7 +125,10 @@ def make_app(hub: Hub, session: Session) -> web.Application:
                     data = None
                     log.warning("client %d: not JSON: %s", client, err)
                 if not isinstance(data, dict):
-                    hub.send({"type": "error", "message": f"messages must be JSON objects, got {msg.data[:80]!r}"}, client)
+                    hub.send(
+                        {"type": "error", "message": f"messages must be JSON objects, got {msg.data[:80]!r}"},
+                        client,
+                    )
                     continue
                 session.submit(client, data)
         finally:

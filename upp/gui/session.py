@@ -311,8 +311,14 @@ class Session:
         size = (loaded.image_hw[1], loaded.image_hw[0])
         if old != size:
             # The env renders at the policy's image size, as upp-eval's does (upp.eval.run.env_config_for).
-            self._build_env(dataclasses.replace(self.env_config, image_width_px=size[0], image_height_px=size[1]))
-        log.info("policy %s: %s", name, {k: loaded.describe.get(k) for k in ("conditioning", "cfg_scale", "file_sha256")})
+            self._build_env(
+                dataclasses.replace(self.env_config, image_width_px=size[0], image_height_px=size[1])
+            )
+        log.info(
+            "policy %s: %s",
+            name,
+            {k: loaded.describe.get(k) for k in ("conditioning", "cfg_scale", "file_sha256")},
+        )
 
     def _build_env(self, config: EnvConfig) -> None:
         if self.env is not None:
@@ -346,7 +352,12 @@ class Session:
             return p
         key = (cfg_scale, t_exec)
         if self._variant is None or self._variant[0] != key:
-            self._variant = (key, load_policy_file(self.policy_name, self.cfg.device, cfg_scale=cfg_scale, n_action_steps=t_exec))
+            self._variant = (
+                key,
+                load_policy_file(
+                    self.policy_name, self.cfg.device, cfg_scale=cfg_scale, n_action_steps=t_exec
+                ),
+            )
         return self._variant[1]
 
     # ----------------------------------------------------------------------------------- runs
@@ -389,8 +400,12 @@ class Session:
             {
                 "type": "started",
                 "run": index,
-                "prompt": {"task": prompt.task, "u1": list(prompt.u1), "u2": list(prompt.u2),
-                           "image_size": list(prompt.image_size)},
+                "prompt": {
+                    "task": prompt.task,
+                    "u1": list(prompt.u1),
+                    "u2": list(prompt.u2),
+                    "image_size": list(prompt.image_size),
+                },
                 "cfg_scale": policy.describe.get("cfg_scale"),
                 "t_exec": policy.n_action_steps,
             },
@@ -406,14 +421,30 @@ class Session:
                 self.env.config.control_hz,
             )
             result = run_episode(
-                self.env, start, policy, self.guard, spec, self.cfg.noise_seed, settings, self.cameras,
-                recorder, self._control, self._send_frame, self.cfg.device, self.cfg.jpeg_quality,
+                self.env,
+                start,
+                policy,
+                self.guard,
+                spec,
+                self.cfg.noise_seed,
+                settings,
+                self.cameras,
+                recorder,
+                self._control,
+                self._send_frame,
+                self.cfg.device,
+                self.cfg.jpeg_quality,
             )
             files = recorder.finish(
                 self.seed,
-                {"preset": self.preset, "policy": self.policy_name, "outcome": result["outcome"],
-                 "cfg_scale": float(policy.describe.get("cfg_scale") or 0.0), "t_exec": policy.n_action_steps,
-                 "source": "upp-gui"},
+                {
+                    "preset": self.preset,
+                    "policy": self.policy_name,
+                    "outcome": result["outcome"],
+                    "cfg_scale": float(policy.describe.get("cfg_scale") or 0.0),
+                    "t_exec": policy.n_action_steps,
+                    "source": "upp-gui",
+                },
             )
         except BaseException:
             if recorder is not None:
@@ -425,8 +456,13 @@ class Session:
         self.last_outcome = {"type": "outcome", "run": index, **result, "downloads": downloads}
         log.info(
             "run %d ended: %s (%s) after %d ticks in %.1f s; errors %s; files %s",
-            index, result["outcome"], result["detail"], result["length"], result["wall_s"],
-            result["errors"], {k: str(v) for k, v in files.items()},
+            index,
+            result["outcome"],
+            result["detail"],
+            result["length"],
+            result["wall_s"],
+            result["errors"],
+            {k: str(v) for k, v in files.items()},
         )
         self._send(self.last_outcome, None)
         self._broadcast_state()
@@ -436,7 +472,9 @@ class Session:
         verb = None
         while True:
             try:
-                client, msg = self._inbox.get(timeout=0.5) if block and verb is None else self._inbox.get_nowait()
+                client, msg = (
+                    self._inbox.get(timeout=0.5) if block and verb is None else self._inbox.get_nowait()
+                )
             except queue.Empty:
                 if block and verb is None:
                     continue
@@ -451,7 +489,9 @@ class Session:
             elif kind == "bye":
                 if client == self.owner:
                     self.owner = None
-                    self._notice(f"the page that started the run (client {client}) left: any page may stop it")
+                    self._notice(
+                        f"the page that started the run (client {client}) left: any page may stop it"
+                    )
             elif client != self.owner and self.owner is not None:
                 self._fail(
                     client,

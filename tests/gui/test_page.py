@@ -7,7 +7,6 @@ leaves the page ready for the next, and the last one stops the server with Ctrl-
 
 from __future__ import annotations
 
-import dataclasses
 import io
 import itertools
 import json
@@ -25,11 +24,8 @@ import pytest
 
 from upp import keys
 from upp.data.reader import LeRobotReader
-from upp.gui.headless import Page, chromium, server_url, spawn_server
+from upp.gui.headless import Page, chromium, scene_prompt, server_url, spawn_server
 from upp.prompt import Prompt
-from upp.sim.config import EnvConfig
-from upp.sim.env import PushEnv
-from upp.sim.scenes import scene_sampler
 from upp.viz import draw_prompt
 
 PRESET, SEED = "table1/grouping", 0
@@ -70,16 +66,11 @@ def session(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def scene_prompt() -> Prompt:
+def prompt() -> Prompt:
     """A grouping prompt on the scene's two objects (the env's own human-like sampler, on I0)."""
-    cfg = dataclasses.replace(EnvConfig(), image_width_px=POLICY_SIZE[0], image_height_px=POLICY_SIZE[1])
-    env = PushEnv(cfg)
-    try:
-        env.reset(seed=SEED, options={"scene": scene_sampler(PRESET, cfg, split="eval").sample(SEED)})
-        assert env.prompt.task == "grouping"
-        return env.prompt
-    finally:
-        env.close()
+    p = scene_prompt(PRESET, SEED, POLICY_SIZE)
+    assert p.task == "grouping"
+    return p
 
 
 def _said(page: Page, log: Path, pattern: str) -> None:
@@ -97,6 +88,19 @@ def _page_is_up(url: str) -> None:
 
 def _decode(png: bytes) -> np.ndarray:
     return cv2.cvtColor(cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+
+
+def _settled(page: Page) -> None:
+    """Wait until no frame arrived for half a second (the stills of the last commands are in)."""
+    last = [page.frames(), time.monotonic()]
+
+    def quiet() -> bool:
+        n = page.frames()
+        if n != last[0]:
+            last[:] = [n, time.monotonic()]
+        return time.monotonic() - last[1] > 0.5
+
+    page.wait(quiet, 30, "the page to settle")
 
 
 def _click_and_get_still(page: Page, x: float, y: float) -> np.ndarray:
@@ -122,7 +126,7 @@ def test_bad_input_gets_a_message_on_the_page_and_in_the_log(session):
     page.wait_ready(5)
 
 
-def test_grouping_prompt_run_in_a_real_browser(session, scene_prompt, tmp_path):
+def test_grouping_prompt_run_in_a_real_browser(session, prompt, tmp_path):
     proc, url, log, page = session
     page.press("clear")
     page.press("task-grouping")
@@ -132,13 +136,14 @@ def test_grouping_prompt_run_in_a_real_browser(session, scene_prompt, tmp_path):
         "const r = document.getElementById('table').getBoundingClientRect();"
         "window.clicks.push([e.clientX - r.left, e.clientY - r.top]); }, true);"
     )
+    _settled(page)
     clean = _decode(page.table_image())
     assert clean.shape == (PAGE_SIZE[1], PAGE_SIZE[0], 3)
     scale = PAGE_SIZE[0] / POLICY_SIZE[0]
-    _click_and_get_still(page, scene_prompt.u1[0] * scale, scene_prompt.u1[1] * scale)
-    still = _click_and_get_still(page, scene_prompt.u2[0] * scale, scene_prompt.u2[1] * scale)
+    _click_and_get_still(page, prompt.u1[0] * scale, prompt.u1[1] * scale)
+    still = _click_and_get_still(page, prompt.u2[0] * scale, prompt.u2[1] * scale)
     c1, c2 = (tuple(map(float, c)) for c in page.driver.execute_script("return window.clicks"))
-    assert np.allclose([c1, c2], np.array([scene_prompt.u1, scene_prompt.u2]) * scale, atol=1.0)
+    assert np.allclose([c1, c2], np.array([prompt.u1, prompt.u2]) * scale, atol=1.0)
     on_page = Prompt("grouping", c1, c2, PAGE_SIZE)
     assert np.array_equal(still, draw_prompt(clean, on_page)), "the page must show upp.viz's drawing"
     expected = on_page.resized(POLICY_SIZE)  # what the env must get
@@ -197,14 +202,12 @@ def test_grouping_prompt_run_in_a_real_browser(session, scene_prompt, tmp_path):
     assert proc.poll() is None
 
 
-def test_a_second_page_watches_a_run_and_ctrl_c_stops_the_server(session, scene_prompt):
+def test_a_second_page_watches_a_run_and_ctrl_c_stops_the_server(session, prompt):
     proc, url, log, page = session
     page.element("max-steps").clear()
     page.element("max-steps").send_keys("2000")
-    if not page.text("points").startswith("u1 ("):  # the previous test's prompt, or a fresh one
-        scale = PAGE_SIZE[0] / POLICY_SIZE[0]
-        for u in (scene_prompt.u1, scene_prompt.u2):
-            page.click_image(u[0] * scale, u[1] * scale)
+    page.press("clear")
+    page.click_prompt(prompt)
     page.press("run")
     page.wait(lambda: page.text("phase") == "running", 30, "the run to start")
     page.press("pause")  # still active: the run holds the simulator while paused

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from torch import Tensor
 
 from upp import keys, validate
 from upp.eval.episodes import EpisodeSpec
@@ -32,8 +33,8 @@ CATCH_UP_TICKS = 5
 """A tick that ends late (a chunk was predicted, the machine is busy) is made up by the next ones
 while the loop is at most this many ticks behind real time; further behind, real time restarts."""
 Control = Callable[[bool], str | None]
-"""``control(block)``: the operator's latest verb (``pause``, ``resume``, ``stop``) or None; with
-``block`` it waits for one (while paused)."""
+"""``control(block)``: the operator's latest verb (``pause``, ``resume``, ``stop``; ``shutdown``
+when the server stops) or None; with ``block`` it waits for one (while paused)."""
 Send = Callable[[Any], None]
 """Sends a JSON-able dict or a binary frame to every page."""
 
@@ -82,7 +83,7 @@ def run_episode(
 ) -> dict[str, Any]:
     """Run the episode ``env`` was just reset to (``start``: the reset's observation and info), until it ends, ``max_steps`` pass or the operator
     stops it; returns the outcome (``outcome``, ``detail``, ``success``, ``errors``, ``length``,
-    ``wall_s``)."""
+    ``wall_s``, ``cpu_s``)."""
     prompt = env.prompt
     shown = recorder.display_prompt
     controller = policy.controller(1, device, guard)
@@ -101,23 +102,23 @@ def run_episode(
         send(encode_frame(WRIST, wrist, JPEG, jpeg_quality))
 
     show()
-    t0 = time.monotonic()
+    t0, cpu0 = time.monotonic(), time.process_time()
     deadline = t0
     outcome, detail = "", ""
     while True:
         verb = control(False)
         if verb == "pause":
             send({"type": "phase", "phase": "paused"})
-            while verb not in ("resume", "stop"):
+            while verb not in ("resume", "stop", "shutdown"):
                 verb = control(True)
             if verb == "resume":
                 send({"type": "phase", "phase": "running"})
                 deadline = time.monotonic()
-        if verb == "stop":
-            outcome, detail = "stopped", f"stopped by the operator at tick {info['tick']}"
+        if verb in ("stop", "shutdown"):
+            who = "the operator" if verb == "stop" else "the server shutting down"
+            outcome, detail = "stopped", f"stopped by {who} at tick {info['tick']}"
             break
-        full = {**obs, keys.ENV_STATE: keys.env_state_vector(info["object_poses"])}
-        tensors = {k: env_tensor(k, full[k][None]) for k in (*controller.observation_keys, keys.STATE)}
+        full, tensors = policy_inputs(obs, info["object_poses"], controller.observation_keys)
         action = controller.act(tensors)[0].numpy()  # (7,) float64, guarded
         recorder.add_step(full, action)
         obs, _, terminated, truncated, info = env.step(action)
@@ -139,7 +140,29 @@ def run_episode(
         "errors": _finite(info["errors"]),
         "length": int(info["tick"]),
         "wall_s": time.monotonic() - t0,
+        "cpu_s": time.process_time() - cpu0,  # the whole server's, its video thread included
     }
+
+
+def policy_inputs(
+    obs: Mapping[str, np.ndarray], object_poses: np.ndarray, observation_keys: tuple[str, ...]
+) -> tuple[dict[str, np.ndarray], dict[str, Tensor]]:
+    """The env's observation with the object poses added (``ENV_STATE``, as upp-eval's EvalEnv
+    adds them for low-dim policies), and the controller's one-slot tensors of it."""
+    full = {**obs, keys.ENV_STATE: keys.env_state_vector(object_poses)}
+    return full, {k: env_tensor(k, full[k][None]) for k in (*observation_keys, keys.STATE)}
+
+
+def warm_up(policy: LoadedPolicy, env: PushEnv, chunks: int = 3, device: str = "cpu") -> None:
+    """Predict ``chunks`` chunks on the env's current observation and prompt, discarded: an exported
+    (TorchScript) policy optimizes itself during its first calls, seconds each on a busy CPU, which
+    would otherwise stall the first run's first ticks."""
+    controller = policy.controller(1, device, None)
+    goal = {k: env_tensor(k, env.prompt.goal_vector()) for k in policy.goal_keys}
+    _, tensors = policy_inputs(env.observe(), env.object_poses(), controller.observation_keys)
+    for _ in range(chunks):
+        controller.reset(0, goal)
+        controller.act(tensors)
 
 
 def progress_message(info: Mapping[str, Any], limit: int) -> dict[str, Any]:

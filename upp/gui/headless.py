@@ -139,6 +139,19 @@ class Page:
         dy = base["y"] + y - (rect["y"] + rect["height"] / 2)
         ActionChains(self.driver).move_to_element_with_offset(target, round(dx), round(dy)).click().perform()
 
+    def click_prompt(self, prompt: Any) -> None:
+        """Click ``prompt``'s u1 then u2, scaled from its image to the page's table image."""
+        from upp.prompt import resize_pixel
+
+        size = (
+            int(self.element("table").get_attribute("width")),
+            int(self.element("table").get_attribute("height")),
+        )
+        for u in (prompt.u1, prompt.u2):
+            n = self.frames()
+            self.click_image(*resize_pixel(u, prompt.image_size, size))
+            self.wait(lambda n=n: self.frames() > n, 30, "the still image after a click")
+
     def press(self, element_id: str) -> None:
         self.element(element_id).click()
 
@@ -155,3 +168,21 @@ class Page:
         if out.startswith("ERROR"):
             raise RuntimeError(f"could not read the table image: {out}")
         return base64.b64decode(out)
+
+
+def scene_prompt(preset: str, seed: int, image_size: tuple[int, int]) -> Any:
+    """The env's own (human-like) prompt for scene ``seed`` of ``preset`` (upp-eval's seed stream)
+    on an ``image_size`` image: points a test or a benchmark can click."""
+    import dataclasses
+
+    from upp.sim.config import EnvConfig
+    from upp.sim.env import PushEnv
+    from upp.sim.scenes import scene_sampler
+
+    cfg = dataclasses.replace(EnvConfig(), image_width_px=image_size[0], image_height_px=image_size[1])
+    env = PushEnv(cfg)
+    try:
+        env.reset(seed=seed, options={"scene": scene_sampler(preset, cfg, split="eval").sample(seed)})
+        return env.prompt
+    finally:
+        env.close()

@@ -31,7 +31,7 @@ from upp import validate
 from upp.eval.episodes import EpisodeSpec
 from upp.gui.display import PNG, TABLE, WRIST, DisplayCameras, display_size, encode_frame
 from upp.gui.draft import PromptDraft
-from upp.gui.episode import RunSettings, run_episode
+from upp.gui.episode import RunSettings, run_episode, warm_up
 from upp.gui.recorder import EpisodeRecorder
 from upp.prompt import TASKS
 from upp.runtime.guard import GuardConfig
@@ -307,18 +307,26 @@ class Session:
                 "prompt-conditioned policies"
             )
         old = self.env.config.image_size if self.env is not None else None
-        self.policy, self.policy_name, self._variant = loaded, name, None
         size = (loaded.image_hw[1], loaded.image_hw[0])
         if old != size:
             # The env renders at the policy's image size, as upp-eval's does (upp.eval.run.env_config_for).
-            self._build_env(
-                dataclasses.replace(self.env_config, image_width_px=size[0], image_height_px=size[1])
-            )
+            self._build_env(self._env_config_at(size))
+        try:
+            warm_up(loaded, self.env, device=self.cfg.device)
+        except Exception:
+            if old != size and old is not None:
+                self._build_env(self._env_config_at(old))  # back to the policy that stays loaded
+            raise
+        self.policy, self.policy_name, self._variant = loaded, name, None
+        self.phase = "ready"
         log.info(
             "policy %s: %s",
             name,
             {k: loaded.describe.get(k) for k in ("conditioning", "cfg_scale", "file_sha256")},
         )
+
+    def _env_config_at(self, size: tuple[int, int]) -> EnvConfig:
+        return dataclasses.replace(self.env_config, image_width_px=size[0], image_height_px=size[1])
 
     def _build_env(self, config: EnvConfig) -> None:
         if self.env is not None:
@@ -455,12 +463,13 @@ class Session:
         downloads = {k: f"/episodes/{index}/{k}" for k in files}
         self.last_outcome = {"type": "outcome", "run": index, **result, "downloads": downloads}
         log.info(
-            "run %d ended: %s (%s) after %d ticks in %.1f s; errors %s; files %s",
+            "run %d ended: %s (%s) after %d ticks in %.1f s (%.1f s of CPU); errors %s; files %s",
             index,
             result["outcome"],
             result["detail"],
             result["length"],
             result["wall_s"],
+            result["cpu_s"],
             result["errors"],
             {k: str(v) for k, v in files.items()},
         )
@@ -482,7 +491,7 @@ class Session:
             if msg is _STOP:
                 self._inbox.put((client, msg))  # seen again by the main loop once the run ended
                 self._notice("the server is shutting down: the run stops")
-                return "stop"
+                return "shutdown"
             kind = msg.get("type") if isinstance(msg, Mapping) else None
             if kind == "hello":
                 self._hello(client)

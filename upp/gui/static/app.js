@@ -33,10 +33,11 @@ function showFrame(buf) {
   const bytes = new Uint8Array(buf);
   const img = bytes[0] === TABLE ? $("table") : $("wrist");
   const blob = new Blob([bytes.subarray(2)], { type: bytes[1] === PNG ? "image/png" : "image/jpeg" });
-  const prev = img.dataset.url;
-  img.dataset.url = URL.createObjectURL(blob);
-  img.src = img.dataset.url;
-  if (prev) URL.revokeObjectURL(prev);
+  // The previous image's URL is revoked once the new one shows (never while it may be read).
+  const url = URL.createObjectURL(blob);
+  img.urls = [...(img.urls || []), url];
+  img.onload = () => { img.urls = img.urls.filter((u) => u === img.src || (URL.revokeObjectURL(u), false)); };
+  img.src = url;
   if (bytes[0] !== TABLE) return;
   const now = performance.now();
   frameCount += 1;

@@ -1,6 +1,6 @@
 # Root config of `upp-gui` (also `python -m upp.gui`): the prompt page. Pick the task, click u1 and
 # u2 on the table-camera image in a browser, watch the policy push (upp/gui, docs/gui.md).
-#   upp-gui                                     # shipped policy cpu_x3, scene table1/grouping: http://127.0.0.1:8765/
+#   upp-gui open_browser=true                   # shipped policy cpu_x3, scene table1/grouping: http://127.0.0.1:8765/
 #   upp-gui policy=<run>/checkpoints/last.ckpt preset=table2/grouping_5 seed=3 port=8080
 #   upp-gui host=0.0.0.0                        # reachable from other machines (anyone who reaches it can drive the sim)
 defaults:
@@ -14,6 +14,8 @@ task_name: gui
 host: 127.0.0.1
 # 0: any free port (the line "upp-gui: serving on URL" says which).
 port: 8765
+# Open the page in this machine's web browser once it is served.
+open_browser: false
 # A .ckpt, an exported .pt, or a shipped policy by name (`python -m upp.weights` lists them); the page
 # can load another. Prompt-conditioned policies only.
 policy: cpu_x3

@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import gc
+import webbrowser
 from typing import Any
 
 from hydra.utils import instantiate
@@ -32,7 +33,8 @@ def gui(cfg: DictConfig) -> None:
     port = cfg.port
     if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
         raise ValueError(f"port must be an integer in [0, 65535], got {port!r}")
-    asyncio.run(serve(session, instantiate(cfg.env), instantiate(cfg.guard), str(cfg.host), port))
+    opener = webbrowser.open if cfg.get("open_browser") else None
+    asyncio.run(serve(session, instantiate(cfg.env), instantiate(cfg.guard), str(cfg.host), port, opener))
     # Everything is closed; the interpreter's final garbage collection of the whole heap (torch,
     # MuJoCo, Hydra) took seconds on a busy machine and frees nothing that matters at exit.
     gc.freeze()

@@ -20,6 +20,7 @@ import json
 import logging
 import signal
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -163,9 +164,17 @@ def make_app(hub: Hub, session: Session) -> web.Application:
     return app
 
 
-async def serve(cfg: SessionConfig, env_config: EnvConfig, guard: GuardConfig, host: str, port: int) -> None:
+async def serve(
+    cfg: SessionConfig,
+    env_config: EnvConfig,
+    guard: GuardConfig,
+    host: str,
+    port: int,
+    on_serving: Callable[[str], Any] | None = None,
+) -> None:
     """Serve the page on ``host:port`` (0: a free port; the line ``upp-gui: serving on URL`` says
-    which) until SIGINT or SIGTERM, then close the pages and stop the worker."""
+    which, and ``on_serving(URL)`` is called) until SIGINT or SIGTERM, then close the pages and
+    stop the worker."""
     loop = asyncio.get_running_loop()
     hub = Hub(loop)
     session = Session(cfg, env_config, guard, hub.send)
@@ -180,6 +189,8 @@ async def serve(cfg: SessionConfig, env_config: EnvConfig, guard: GuardConfig, h
     session.start()
     print(f"upp-gui: serving on http://{bound_host}:{bound_port}/ (Ctrl-C stops)", flush=True)
     log.info("serving on http://%s:%d/", bound_host, bound_port)
+    if on_serving is not None:  # e.g. open a browser (which may block: not on the event loop)
+        loop.run_in_executor(None, on_serving, f"http://{bound_host}:{bound_port}/")
     try:
         await stop.wait()
     finally:

@@ -14,7 +14,13 @@ from upp.gui.episode import RunSettings
 def test_the_default_page_is_cpu_x3_on_a_grouping_scene(tmp_path: Path):
     cfg = compose_config("gui", output_dir=tmp_path)
     s = session_config(cfg)
-    assert (s.policy, s.preset, s.seed, s.task, s.display_height_px) == ("cpu_x3", "table1/grouping", 0, "grouping", 480)
+    assert (s.policy, s.preset, s.seed, s.task, s.display_height_px) == (
+        "cpu_x3",
+        "table1/grouping",
+        0,
+        "grouping",
+        480,
+    )
     assert s.run == RunSettings() and s.output_dir == str(tmp_path)
     assert (cfg.host, cfg.port, cfg.open_browser) == ("127.0.0.1", 8765, False)
 

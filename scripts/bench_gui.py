@@ -11,7 +11,7 @@ prompt, runs ``--max-steps`` ticks and reads what the page measured and what the
 - ``load_avg_1min``: the machine's load while it ran (other jobs share the cores).
 
 Run: MUJOCO_GL=egl python scripts/bench_gui.py [--speed 1] [--max-steps 100] [--policy cpu_x3]
-     [--screenshot docs/gui.png]   (also saves the page, taken mid-run, for the README)
+     [--screenshot docs/gui.png]   (also saves the page at the end of the run, for the README)
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--policy", default="cpu_x3")
     parser.add_argument("--preset", default="table1/grouping")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--screenshot", type=Path, default=None, help="save the page mid-run here")
+    parser.add_argument("--screenshot", type=Path, default=None, help="save the page at the end of the run here")
     parser.add_argument("--window", default="1420,900", help="browser window width,height")
     args = parser.parse_args(argv)
 
@@ -60,12 +60,6 @@ def main(argv: list[str] | None = None) -> dict:
             page.click_prompt(scene_prompt(args.preset, args.seed, image_size))
             page.press("run")
             page.wait(lambda: page.text("phase") == "running", 60, "the run to start")
-            if args.screenshot is not None:
-                page.wait(
-                    lambda: int(page.data("tick", "tick") or 0) >= min(25, args.max_steps - 1), 120, "tick 25"
-                )
-                args.screenshot.parent.mkdir(parents=True, exist_ok=True)
-                driver.save_screenshot(str(args.screenshot))
             page.wait(
                 lambda: page.data("run-fps", "fps"),
                 60 + 2 * args.max_steps / max(args.speed, 0.5),
@@ -74,6 +68,9 @@ def main(argv: list[str] | None = None) -> dict:
             page_fps = float(page.data("run-fps", "fps"))
             frames = int(re.match(r"(\d+) table frames", page.text("run-fps")).group(1))
             outcome = page.data("outcome", "outcome")
+            if args.screenshot is not None:
+                args.screenshot.parent.mkdir(parents=True, exist_ok=True)
+                driver.save_screenshot(str(args.screenshot))
         finally:
             driver.quit()
             proc.send_signal(2)

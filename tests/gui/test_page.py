@@ -7,6 +7,7 @@ leaves the page ready for the next, and the last one stops the server with Ctrl-
 
 from __future__ import annotations
 
+import asyncio
 import io
 import itertools
 import json
@@ -17,6 +18,7 @@ import urllib.request
 import zipfile
 from pathlib import Path
 
+import aiohttp
 import av
 import cv2
 import numpy as np
@@ -124,6 +126,24 @@ def test_bad_input_gets_a_message_on_the_page_and_in_the_log(session):
     assert proc.poll() is None
     _page_is_up(url)
     page.wait_ready(5)
+
+
+def test_another_site_cannot_open_the_websocket(session):
+    proc, url, log, _ = session
+
+    async def connect(origin: str) -> int:
+        async with aiohttp.ClientSession() as http:
+            try:
+                async with http.ws_connect(f"{url}ws", headers={"Origin": origin}) as ws:
+                    await ws.close()
+                    return 101
+            except aiohttp.WSServerHandshakeError as err:
+                return err.status
+
+    assert asyncio.run(connect("http://evil.example")) == 403
+    assert asyncio.run(connect(url.rstrip("/"))) == 101  # the page's own origin
+    assert "refused a websocket from origin http://evil.example" in log.read_text()
+    assert proc.poll() is None
 
 
 def test_grouping_prompt_run_in_a_real_browser(session, prompt, tmp_path):

@@ -23,6 +23,7 @@ from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 from aiohttp import WSMsgType, web
 
@@ -111,6 +112,12 @@ def make_app(hub: Hub, session: Session) -> web.Application:
         return web.FileResponse(STATIC_DIR / "index.html")
 
     async def websocket(request: web.Request) -> web.WebSocketResponse:
+        origin = request.headers.get("Origin")
+        if origin is not None and urlsplit(origin).netloc != request.host:
+            # Browsers let any site open a websocket to localhost: only the page itself may drive
+            # the simulator (and load policy files, which TorchScript ones can run code from).
+            log.warning("refused a websocket from origin %s (the page is served as %s)", origin, request.host)
+            raise web.HTTPForbidden(text=f"websocket origin {origin!r} is not this page's ({request.host})")
         ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=MAX_MESSAGE_BYTES)
         await ws.prepare(request)
         client = hub.add(ws)

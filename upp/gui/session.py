@@ -35,7 +35,7 @@ from upp.gui.episode import RunSettings, run_episode, warm_up
 from upp.gui.recorder import EpisodeRecorder
 from upp.prompt import TASKS
 from upp.runtime.guard import GuardConfig
-from upp.runtime.loading import LoadedPolicy, load_policy_file
+from upp.runtime.loading import LoadedPolicy, load_policy_file, with_t_exec
 from upp.sim.config import EnvConfig
 from upp.sim.env import PushEnv
 from upp.sim.scenes import preset_names, scene_sampler
@@ -351,22 +351,19 @@ class Session:
         log.info("scene %s seed %d: %d objects", preset, seed, len(scene.objects))
 
     def _policy_for(self, settings: RunSettings) -> LoadedPolicy:
-        """The loaded policy with the run's CFG scale and T_exec (reloaded only when they differ)."""
+        """The loaded policy with the run's CFG scale (a checkpoint reloaded with it, only when it
+        differs) and T_exec (a rollout setting: the same module)."""
         assert self.policy is not None
         p = self.policy
         cfg_scale = None if settings.cfg_scale in (None, p.describe.get("cfg_scale")) else settings.cfg_scale
-        t_exec = None if settings.t_exec in (None, p.n_action_steps) else settings.t_exec
-        if cfg_scale is None and t_exec is None:
-            return p
-        key = (cfg_scale, t_exec)
-        if self._variant is None or self._variant[0] != key:
-            self._variant = (
-                key,
-                load_policy_file(
-                    self.policy_name, self.cfg.device, cfg_scale=cfg_scale, n_action_steps=t_exec
-                ),
-            )
-        return self._variant[1]
+        if cfg_scale is not None:
+            if self._variant is None or self._variant[0] != (cfg_scale,):
+                self._variant = (
+                    (cfg_scale,),
+                    load_policy_file(self.policy_name, self.cfg.device, cfg_scale=cfg_scale),
+                )
+            p = self._variant[1]
+        return with_t_exec(p, settings.t_exec)
 
     # ----------------------------------------------------------------------------------- runs
     def _on_run(self, client: int, msg: Mapping[str, Any]) -> None:

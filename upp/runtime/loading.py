@@ -110,7 +110,7 @@ def load_policy_file(
             **source,
         }
         loaded = LoadedPolicy.from_policy(policy, (shape["image_height"], shape["image_width"]), describe)
-        return _with_t_exec(loaded, n_action_steps)
+        return with_t_exec(loaded, n_action_steps)
     if cfg_scale is not None or num_inference_steps is not None:
         raise ValueError(
             "cfg_scale / num_inference_steps are fixed inside an exported file; re-export to change them"
@@ -133,10 +133,10 @@ def load_policy_file(
         observation_keys=tuple(n for n in names if n not in goal_keys),
         goal_keys=goal_keys,
     )
-    return _with_t_exec(loaded, n_action_steps)
+    return with_t_exec(loaded, n_action_steps)
 
 
-def _with_t_exec(policy: LoadedPolicy, n_action_steps: int | None) -> LoadedPolicy:
+def with_t_exec(policy: LoadedPolicy, n_action_steps: int | None) -> LoadedPolicy:
     """``policy`` executing ``n_action_steps`` actions per chunk (None: as trained)."""
     if n_action_steps is None:
         return policy

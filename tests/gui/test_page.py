@@ -114,6 +114,7 @@ def _click_and_get_still(page: Page, x: float, y: float) -> np.ndarray:
 
 def test_bad_input_gets_a_message_on_the_page_and_in_the_log(session):
     proc, url, log, page = session
+    page.wait(lambda: page.frames() >= 1, 30, "the scene's table image")
     page.press("run")
     _said(page, log, r"run needs a prompt: click u1 \(the object to push\), u2 \(the object to push it to\)")
     page.click_image(-8, 100)  # on the frame around the image

@@ -21,23 +21,26 @@ pytestmark = pytest.mark.timeout(300)
 class Worker:
     """A session on the shipped export with a test's mailbox for what it sends."""
 
-    def __init__(self, out: Path) -> None:
+    def __init__(self, out: Path, policy: str = "cpu_x3.pt", phase: str = "ready") -> None:
         self.inbox: queue.Queue = queue.Queue()
-        cfg = SessionConfig(policy="cpu_x3.pt", run=RunSettings(max_steps=6, speed=0.0), output_dir=str(out))
+        cfg = SessionConfig(policy=policy, run=RunSettings(max_steps=6, speed=0.0), output_dir=str(out))
         self.session = Session(cfg, EnvConfig(), GuardConfig(), lambda m, c: self.inbox.put((m, c)))
         self.session.start()
-        self.expect("state", lambda m: m["phase"] == "ready", timeout_s=240)
+        self.expect("state", lambda m: m["phase"] == phase, timeout_s=240, errors_ok=phase != "ready")
 
     def send(self, **msg) -> None:
         self.session.submit(1, msg)
 
-    def expect(self, kind: str, test=lambda m: True, timeout_s: float = 60.0) -> dict:
-        """The next JSON message of ``kind`` that passes ``test`` (frames and others skipped)."""
+    def expect(
+        self, kind: str, test=lambda m: True, timeout_s: float = 60.0, errors_ok: bool = False
+    ) -> dict:
+        """The next JSON message of ``kind`` that passes ``test`` (frames and others skipped; an
+        error on the way fails unless ``errors_ok``)."""
         while True:
             msg, _ = self.inbox.get(timeout=timeout_s)
             if isinstance(msg, dict) and msg["type"] == kind and test(msg):
                 return msg
-            if isinstance(msg, dict) and msg["type"] == "error" and kind != "error":
+            if isinstance(msg, dict) and msg["type"] == "error" and kind != "error" and not errors_ok:
                 raise AssertionError(f"unexpected error: {msg['message']}")
 
 
@@ -90,3 +93,19 @@ def test_refused_runs_name_the_reason_and_the_worker_goes_on(worker):
     folder = worker.session.out_dir / "episodes" / f"{outcome['run']:03d}"
     assert (folder / "episode.mp4").stat().st_size > 0 and (folder / "dataset.zip").stat().st_size > 0
     assert set(outcome["downloads"]) == {"video", "dataset"}
+
+
+def test_a_missing_policy_at_start_leaves_a_page_to_load_another(tmp_path):
+    w = Worker(tmp_path, policy="/nonexistent/policy.pt", phase="no policy")
+    try:
+        w.send(type="hello")
+        state = w.expect("state")
+        assert state["policy"] is None and state["image_size"] == [320, 240]  # the env's own size
+        assert "at start: policy file '/nonexistent/policy.pt' does not exist" in w.expect("error")["message"]
+        w.send(type="run")
+        assert "no policy is loaded" in w.expect("error")["message"]
+        w.send(type="policy", policy="cpu_x3.pt")
+        state = w.expect("state", lambda m: m["phase"] == "ready", timeout_s=240)
+        assert state["policy"]["name"] == "cpu_x3.pt" and state["image_size"] == [128, 96]
+    finally:
+        w.session.close()

@@ -106,6 +106,7 @@ class Session:
         self.owner: int | None = None
         self.runs = _last_run(self.out_dir)  # numbering goes on in an output_dir used before
         self.last_outcome: dict[str, Any] | None = None
+        self._startup_errors: list[str] = []
 
     # ------------------------------------------------------------------------------ threading
     def start(self) -> None:
@@ -130,6 +131,7 @@ class Session:
             if self.env is None:  # no policy: show the scene at the env's own image size
                 self._guarded(-1, lambda: self._build_env(self.env_config))
             self._broadcast_state()
+            self._send_still()  # also kept for the pages that connect later
             while True:
                 client, message = self._inbox.get()
                 if message is _STOP:
@@ -154,7 +156,11 @@ class Session:
 
     # ---------------------------------------------------------------------------- messaging
     def _fail(self, client: int, message: str) -> None:
-        log.warning("client %d: %s", client, message)
+        if client < 0:  # the worker's own start: every page that connects is told
+            self._startup_errors.append(message)
+            log.warning("start: %s", message)
+        else:
+            log.warning("client %d: %s", client, message)
         self._send({"type": "error", "message": message}, None if client < 0 else client)
 
     def _notice(self, message: str, client: int | None = None) -> None:
@@ -242,6 +248,9 @@ class Session:
         self._send(self.state(client), client)
         for frame in self._last_frames.values():
             self._send(frame, client)
+        if self.policy is None:
+            for message in self._startup_errors:
+                self._send({"type": "error", "message": f"at start: {message}"}, client)
         if self.phase in ("running", "paused"):
             self._notice(
                 f"a run started by another page (client {self.owner}) is in progress: this page watches "

@@ -36,7 +36,9 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--policy", default="cpu_x3")
     parser.add_argument("--preset", default="table1/grouping")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--screenshot", type=Path, default=None, help="save the page at the end of the run here")
+    parser.add_argument(
+        "--screenshot", type=Path, default=None, help="save the page at the end of the run here"
+    )
     parser.add_argument("--window", default="1420,900", help="browser window width,height")
     args = parser.parse_args(argv)
 

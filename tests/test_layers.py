@@ -63,6 +63,7 @@ LAYERS: list[dict[str, tuple[str, ...]]] = [
             "upp.structured",
             "upp.conf",
             "upp.perception",
+            "upp.gui",
         )
     },
 ]

@@ -11,6 +11,7 @@ import asyncio
 import io
 import itertools
 import json
+import os
 import re
 import signal
 import time
@@ -54,7 +55,12 @@ def session(tmp_path_factory):
     proc = spawn_server(args, log)
     driver = None
     try:
-        driver = chromium(tmp / "chromium-profile")
+        try:
+            driver = chromium(tmp / "chromium-profile")
+        except FileNotFoundError as err:  # no Chromium here: CI sets UPP_REQUIRE_BROWSER=1 and installs it
+            if os.environ.get("UPP_REQUIRE_BROWSER") == "1":
+                raise
+            pytest.skip(str(err))
         url = server_url(proc, log)
         page = Page(driver, url)
         page.wait_ready()

@@ -24,6 +24,7 @@ NUMERIC_TESTS = (
     "golden/",
     "models/",
     "objectives/",
+    "perception/test_camera_policy.py",
     "eval/test_agent.py",
     "test_export.py",
     "test_export_job.py",

@@ -35,10 +35,11 @@ def test_trajectory_round_trip_keeps_names_positions_and_time():
 
 def test_jpeg_image_round_trip_through_json():
     rng = np.random.default_rng(0)
-    img = np.kron(rng.integers(0, 255, (12, 16, 3)), np.ones((8, 8, 1))).astype(np.uint8)  # (96, 128, 3)
+    img = np.kron(rng.integers(0, 255, (3, 4, 3)), np.ones((32, 32, 1))).astype(np.uint8)  # (96, 128, 3)
     out = messages.parse_compressed_image(json.loads(json.dumps(messages.compressed_image(img, 95))))
     assert out.shape == img.shape and out.dtype == np.uint8
-    assert np.abs(out.astype(int) - img).mean() < 6  # JPEG: close, colour channels in RGB order
+    error = np.abs(out.astype(int) - img).mean()
+    assert error < 4 < np.abs(out[..., ::-1].astype(int) - img).mean()  # JPEG: close, and RGB stays RGB
     with pytest.raises(messages.MessageError, match="does not decode"):
         messages.parse_compressed_image({"format": "jpeg", "data": "aGVsbG8="})
 

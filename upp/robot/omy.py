@@ -125,6 +125,7 @@ class OmyBackend:
         self.kinematics = kinematics
         self.dropped = 0  # commands not sent because the connection was down
         self.sent = 0
+        self.disconnects = 0
         self._latest = _Latest()
         self._last_command: np.ndarray | None = None
         self._stopped = False
@@ -296,4 +297,9 @@ class OmyBackend:
         """Messages received per stream, commands sent and dropped."""
         with self._latest.lock:
             counts = dict(self._latest.counts)
-        return {**{f"received/{k}": v for k, v in counts.items()}, "sent": self.sent, "dropped": self.dropped}
+        return {
+            **{f"received/{k}": v for k, v in counts.items()},
+            "sent": self.sent,
+            "dropped": self.dropped,
+            "disconnects": self.disconnects,
+        }

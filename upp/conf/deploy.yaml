@@ -24,7 +24,7 @@ control_hz: 10
 max_ticks: 300
 # The safety layer (upp.robot.safety.SafetyConfig); the pose limits are the guard group's.
 safety:
-  max_joint_step_rad: 0.3141592653589793
+  max_joint_step_rad: 0.6
   max_image_age_s: 0.5
   max_joint_age_s: 0.25
   max_object_age_s: 0.5

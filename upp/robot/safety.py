@@ -21,7 +21,6 @@ command (the arm settles where it was told to go; see the backend's ``hold``), o
 from __future__ import annotations
 
 import logging
-import math
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
@@ -55,15 +54,17 @@ class SafetyConfig:
     """Limits of the safety layer (Hydra ``deploy.yaml``, key ``safety``).
 
     Args:
-        max_joint_step_rad: largest arm-joint change from the measured joints in one tick (the
-            authors' IK rejected steps above pi/10; a 5 cm EE step needs well under that).
+        max_joint_step_rad: largest arm-joint change from the measured joints in one tick: above
+            the motion guard's yaw step (0.5 rad per tick, which joint 6 follows one to one) and
+            what a 5 cm EE step needs, far below an IK branch flip (the authors' IK refused steps
+            above pi/10 at a higher command rate).
         max_image_age_s, max_joint_age_s, max_object_age_s: watchdog bounds (cameras run at
             15 fps, joint states at tens of Hz: a few periods).
         max_hold_s: stale data for longer than this ends the session (RobotError).
         dry_run: log the joint targets, send nothing.
     """
 
-    max_joint_step_rad: float = math.pi / 10
+    max_joint_step_rad: float = 0.6
     max_image_age_s: float = 0.5
     max_joint_age_s: float = 0.25
     max_object_age_s: float = 0.5

@@ -125,7 +125,9 @@ def test_stale_images_hold_without_asking_the_policy_then_give_up(rig):
 
 def test_a_joint_step_beyond_the_limit_is_refused(rig):
     backend, clock = rig
-    layer = SafetyLayer(backend, GuardConfig(max_step_m=0.05), SafetyConfig(max_joint_step_rad=0.02), clock=clock)
+    layer = SafetyLayer(
+        backend, GuardConfig(max_step_m=0.05), SafetyConfig(max_joint_step_rad=0.02), clock=clock
+    )
     result = layer.tick(lambda obs: HOME + np.array([0.04, 0, 0, 0, 0, 0, 0]))  # "joint 1" moves 0.04
     assert result.events == ["rejected_joint_step", "held"] and backend.sent == []
     assert backend.holds == 1

@@ -71,8 +71,24 @@ def stop_on_signals() -> Iterator[StopRequest]:
             signal.signal(s, h)
 
 
-def make_prompt(node: DictConfig, table_hw: tuple[int, int]) -> Prompt:
-    """The command line's prompt; ``image_size`` null: pixels of the recorded table image."""
+def make_prompt(node: DictConfig, table_hw: tuple[int, int], robot: Any) -> Prompt:
+    """The command line's prompt (``image_size`` null: pixels of the recorded table image), or with
+    ``prompt.task=scene`` the simulated scene's own prompt (robot=sim). The simulation resolves it
+    with its oracles (the task it judges the episode on)."""
+    if str(node.task) == "scene":
+        if robot.sim is None:
+            raise ValueError(
+                "prompt.task=scene takes the simulated scene's prompt (robot=sim); give the pixels here"
+            )
+        prompt = robot.arm(lambda arm: arm.scene_prompt())
+    else:
+        prompt = _cli_prompt(node, table_hw)
+    if robot.sim is not None:
+        robot.arm(lambda arm: arm.set_prompt(prompt))
+    return prompt
+
+
+def _cli_prompt(node: DictConfig, table_hw: tuple[int, int]) -> Prompt:
     size = node.get("image_size")
     size = (table_hw[1], table_hw[0]) if size is None else tuple(int(v) for v in size)
     try:
@@ -102,10 +118,64 @@ def policy_inputs(obs: Observation, observation_keys: tuple[str, ...], image_hw:
     return {k: env_tensor(k, v)[None] if not isinstance(v, torch.Tensor) else v for k, v in values.items()}
 
 
+@dataclass
+class LoopResult:
+    outcome: str  # max_ticks | success | interrupted | robot_error | error
+    message: str
+    overruns: int
+
+
+def run_loop(
+    safety: SafetyLayer,
+    act: Any,
+    recorder: EpisodeRecorder,
+    robot: Any,
+    stop: StopRequest,
+    hz: float,
+    max_ticks: int,
+    progress_every: int,
+) -> LoopResult:
+    """Tick at ``hz`` until ``max_ticks``, success (simulation), a stop request or a robot error;
+    every tick's observation and command (the measured pose on a hold) is recorded."""
+    period, next_t, overruns = 1.0 / hz, time.monotonic(), 0
+    try:
+        for tick in range(max_ticks):
+            if stop.event.is_set():
+                return LoopResult("interrupted", "", overruns)
+            result = safety.tick(act)
+            sent = result.pose if result.sent and result.pose is not None else result.observation.ee_pose
+            recorder.add(result.observation, sent)
+            if progress_every and (tick % progress_every == 0 or tick == max_ticks - 1):
+                p = result.observation.ee_pose
+                status = robot.progress()
+                print(
+                    f"deploy: tick {tick + 1}/{max_ticks} EE ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m, "
+                    f"{'sent' if result.sent else 'held'}, interventions {safety.interventions()}"
+                    + (f", {status}" if status else ""),
+                    flush=True,
+                )
+            if robot.done():
+                return LoopResult("success", "", overruns)
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay < 0:
+                overruns += 1
+                next_t = time.monotonic()
+            elif stop.event.wait(delay):
+                return LoopResult("interrupted", "", overruns)
+    except RobotError as err:
+        log.error("deploy: %s", err)
+        return LoopResult("robot_error", str(err), overruns)
+    except KeyboardInterrupt:  # a second Ctrl-C, or one outside the handler's reach
+        return LoopResult("interrupted", "", overruns)
+    return LoopResult("max_ticks", "", overruns)
+
+
 def deploy(cfg: DictConfig) -> dict[str, Any]:
     """Run the configured policy on the configured robot once; returns the run's summary (also
-    written to ``<run dir>/deploy_summary.json``)."""
+    written to ``<run dir>/deploy_summary.json``) with the process's ``exit_code``."""
     import torch
+    from hydra.utils import instantiate
 
     from upp.robot.robots import open_robot
     from upp.runtime.loading import load_policy_file
@@ -117,8 +187,9 @@ def deploy(cfg: DictConfig) -> dict[str, Any]:
         validate.integer("record.image_height_px", cfg.record.image_height_px, 8),
         validate.integer("record.image_width_px", cfg.record.image_width_px, 8),
     )
-    prompt = make_prompt(cfg.prompt, record_hw)
+    every = validate.integer("progress_every", cfg.progress_every, 1) if bool(cfg.progress) else 0
     safety_cfg = SafetyConfig(**OmegaConf.to_container(cfg.safety, resolve=True))
+    guard = instantiate(cfg.guard)
     policy = load_policy_file(str(cfg.checkpoint), str(cfg.device), bool(cfg.use_ema))
     if policy.conditioning != "prompt":
         raise ValueError(
@@ -127,74 +198,43 @@ def deploy(cfg: DictConfig) -> dict[str, Any]:
         )
     needs_objects = keys.ENV_STATE in policy.observation_keys
     streams = ("table", "wrist", "joints", *(("objects",) if needs_objects else ()))
-    from hydra.utils import instantiate
-
-    guard = instantiate(cfg.guard)
-    run_dir = Path(str(cfg.run_dir))
-    recorder = EpisodeRecorder(
-        Path(str(cfg.dataset_dir)).expanduser(),
-        prompt,
-        record_hw,
-        round(hz),
-        str(cfg.robot.robot_type),
-        instantiate(cfg.video),
-    )
     controller = policy.controller(1, str(cfg.device), guard=None)  # the safety layer guards every pose
-    goal = torch.from_numpy(prompt.goal_vector()).float()
-    controller.reset(0, {keys.GOAL: goal}, noise_seed=None if cfg.noise_seed is None else int(cfg.noise_seed))
     if cfg.noise_seed is not None:
         torch.manual_seed(int(cfg.noise_seed))
 
-    outcome, message, t0 = "max_ticks", "", time.monotonic()
+    def act(obs: Observation) -> np.ndarray:
+        return controller.act(policy_inputs(obs, policy.observation_keys, policy.image_hw))[0].numpy()
+
+    t0 = time.monotonic()
     with open_robot(cfg.robot, needs_objects) as robot, stop_on_signals() as stop:
+        prompt = make_prompt(cfg.prompt, record_hw, robot)
+        recorder = EpisodeRecorder(
+            Path(str(cfg.dataset_dir)).expanduser(),
+            prompt,
+            record_hw,
+            round(hz),
+            str(cfg.robot.robot_type),
+            instantiate(cfg.video),
+        )
+        goal = torch.from_numpy(prompt.goal_vector()).float()
+        controller.reset(
+            0, {keys.GOAL: goal}, noise_seed=None if cfg.noise_seed is None else int(cfg.noise_seed)
+        )
         safety = SafetyLayer(robot.backend, guard, safety_cfg, streams)
         robot.backend.wait_for_data(streams)
-        log.info(
-            "deploy: %s on %s, prompt %s", policy.describe.get("shipped") or cfg.checkpoint, robot.url, prompt
-        )
-
-        def act(obs: Observation) -> np.ndarray:
-            return controller.act(policy_inputs(obs, policy.observation_keys, policy.image_hw))[0].numpy()
-
-        period, next_t, overruns = 1.0 / hz, time.monotonic(), 0
+        name = policy.describe.get("shipped") or cfg.checkpoint
+        print(f"deploy: {name} on {robot.url}, prompt {prompt}", flush=True)
+        result = LoopResult("error", "the control loop raised (see the traceback)", 0)
         try:
-            for tick in range(max_ticks):
-                if stop.event.is_set():
-                    outcome = "interrupted"
-                    break
-                result = safety.tick(act)
-                held = result.pose if result.pose is not None and result.sent else result.observation.ee_pose
-                recorder.add(result.observation, held)
-                if bool(cfg.progress) and (tick % int(cfg.progress_every) == 0 or tick == max_ticks - 1):
-                    p = result.observation.ee_pose
-                    print(
-                        f"deploy: tick {tick + 1}/{max_ticks} EE ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m, "
-                        f"{'sent' if result.sent else 'held'}, interventions {safety.interventions()}"
-                        + (f", {robot.progress()}" if robot.progress() else ""),
-                        flush=True,
-                    )
-                if robot.done():
-                    outcome = "success"
-                    break
-                next_t += period
-                delay = next_t - time.monotonic()
-                if delay < 0:
-                    overruns += 1
-                    next_t = time.monotonic()
-                elif stop.event.wait(delay):
-                    outcome = "interrupted"
-                    break
-        except RobotError as err:
-            outcome, message = "robot_error", str(err)
-            log.error("deploy: %s", err)
-        finally:
-            report = safety.stop(outcome)
+            result = run_loop(safety, act, recorder, robot, stop, hz, max_ticks, every)
+        finally:  # a crash or a second Ctrl-C still holds the arm and saves the frames
+            report = safety.stop(result.outcome)
             summary = {
-                "outcome": outcome,
-                "message": message,
+                "outcome": result.outcome,
+                "message": result.message,
                 "ticks": len(recorder),
                 "wall_time_s": round(time.monotonic() - t0, 3),
-                "tick_overruns": overruns,
+                "tick_overruns": result.overruns,
                 "safety": report,
                 "backend": dict(robot.backend.stats()),
                 "robot": robot.url,
@@ -211,17 +251,18 @@ def deploy(cfg: DictConfig) -> dict[str, Any]:
             }
             summary["episode_index"] = recorder.save(_metadata(summary, report))
             summary["dataset"] = str(recorder.root)
+    run_dir = Path(str(cfg.run_dir))
     run_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(
         run_dir / "deploy_summary.json", json.dumps(summary, indent=2, sort_keys=True, default=str)
     )
     print(
-        f"deploy: {outcome} after {summary['ticks']} ticks; episode {summary['episode_index']} in {recorder.root}",
+        f"deploy: {result.outcome} after {summary['ticks']} ticks; episode {summary['episode_index']} "
+        f"in {recorder.root}" + (f" ({result.message})" if result.message else ""),
         flush=True,
     )
-    summary["exit_code"] = (
-        SIGNAL_EXIT.get(stop.signum, 0) if outcome == "interrupted" else int(outcome == "robot_error")
-    )
+    codes = {"interrupted": SIGNAL_EXIT.get(stop.signum, 130), "robot_error": 1}
+    summary["exit_code"] = codes.get(result.outcome, 0)
     return summary
 
 

@@ -40,23 +40,23 @@ class Robot:
     sim: Any = None  # the SimServerThread of robot=sim
     extra: dict[str, Any] = field(default_factory=dict)
 
+    def arm(self, fn: Any) -> Any:
+        """``fn(simulated arm)`` run in the simulation's thread (robot=sim only)."""
+        if self.sim is None:
+            raise ValueError("this needs the simulated OM-Y (robot=sim)")
+        return self.sim.call(lambda: fn(self.sim.sim.robot))
+
     def progress(self) -> str:
         """A short status for the progress line (simulation: the goal error)."""
-        return "" if self.sim is None else self.sim.call(self.sim.sim.robot.progress)
+        return "" if self.sim is None else self.arm(lambda arm: arm.progress())
 
     def done(self) -> bool:
         """True once the simulated task succeeded (with ``server.stop_on_success``); never on a real arm."""
-        return (
-            self.sim is not None
-            and bool(self.extra.get("stop_on_success"))
-            and self.sim.call(lambda: self.sim.sim.robot.evaluate().success)
-        )
+        return bool(self.extra.get("stop_on_success")) and self.arm(lambda arm: arm.evaluate().success)
 
     def evaluation(self) -> dict[str, Any]:
         """The simulation's verdict for the summary (``{}`` on a real arm)."""
-        if self.sim is None:
-            return {}
-        return {"sim": self.sim.call(self.sim.sim.robot.summary)}
+        return {} if self.sim is None else {"sim": self.arm(lambda arm: arm.summary())}
 
 
 @contextmanager

@@ -19,7 +19,6 @@ OMY = OmyConfig(object_poses_topic="/upp/object_poses", reconnect_max_delay_s=0.
 
 def make_sim(seed: int = SEED, **server: object):
     from upp.robot.sim_arm import SimArm, SimArmConfig
-
     from upp.robot.sim_server import SimServerConfig, SimServerThread
 
     arm = SimArmConfig(scene=SCENE, seed=seed, image_width_px=160, image_height_px=120)
@@ -34,12 +33,17 @@ def sim() -> Iterator[object]:
 
 @pytest.fixture
 def backend(sim) -> Iterator[OmyBackend]:
-    from upp.robot.kinematics import OmyKinematics
-
-    b = OmyBackend(dataclasses.replace(OMY, url=sim.url), OmyKinematics())
+    b = OmyBackend(dataclasses.replace(OMY, url=sim.url), kinematics(sim))
     b.wait_for_data(("joints", "table", "wrist", "objects"))
     yield b
     b.close()
+
+
+def kinematics(sim):
+    """The client's kinematics for the simulated arm (its base below the table top)."""
+    from upp.robot.kinematics import OmyKinematics
+
+    return OmyKinematics(sim.call(lambda: sim.sim.robot.base_pos_m))
 
 
 def trajectories(sim) -> list[np.ndarray]:

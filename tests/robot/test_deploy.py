@@ -60,11 +60,13 @@ def prompt_overrides(prompt) -> list[str]:
 def test_a_signal_holds_the_arm_and_closes_a_valid_dataset(tmp_path, sig):
     with make_sim() as sim:
         prompt = sim.call(lambda: sim.sim.robot.scene_prompt())
+        base = ",".join(str(v) for v in sim.call(lambda: sim.sim.robot.base_pos_m))
         cmd = deploy_cmd(
             tmp_path,
             "robot=omy",
             f"robot.url={sim.url}",
             f"robot.object_poses_topic={OMY.object_poses_topic}",
+            f"robot.base_pos_m=[{base}]",
             "max_ticks=1000",
             *prompt_overrides(prompt),
         )

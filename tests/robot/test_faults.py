@@ -8,8 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from tests.robot.conftest import nudge, run_ticks, trajectories
-from upp.robot.kinematics import OmyKinematics
+from tests.robot.conftest import kinematics, nudge, run_ticks, trajectories
 from upp.robot.protocol import RobotError
 from upp.robot.safety import SafetyConfig, SafetyLayer
 from upp.runtime.guard import GuardConfig
@@ -80,7 +79,7 @@ def test_nan_and_far_poses_are_refused_or_clamped_and_never_reach_the_arm(sim, b
     report = layer.report()
     assert report["guard/rejected_nonfinite"] == 4
     assert report["guard/clipped_workspace"] >= 3 and report["guard/clipped_z"] >= 2
-    fk = OmyKinematics()
+    fk = kinematics(sim)
     poses = np.array([fk.fk(q) for q in trajectories(sim)])
     assert len(poses) == backend.sent and np.isfinite(poses).all()
     (x0, x1), (y0, y1), (z0, _) = guard.workspace_x_m, guard.workspace_y_m, guard.z_m

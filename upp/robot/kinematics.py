@@ -25,9 +25,21 @@ def yaw_of(quat_wxyz: np.ndarray) -> float:
 
 
 class OmyKinematics:
-    """:class:`~upp.robot.omy.ArmKinematics` of the OM-Y (``upp.arm``)."""
+    """:class:`~upp.robot.omy.ArmKinematics` of the OM-Y (``upp.arm``).
 
-    def __init__(self, config: ik.IKConfig | None = None) -> None:
+    Args:
+        base_pos_m: where the arm's base (``link0``) is in the policy's world frame: the origin on
+            the rig (world = robot base, table top z = 0), ``upp.arm.kinematics.SIM_BASE_POS_M``
+            for the simulated arm (its base sits below the table top).
+        config: the IK solver's settings.
+    """
+
+    def __init__(
+        self, base_pos_m: tuple[float, float, float] = (0.0, 0.0, 0.0), config: ik.IKConfig | None = None
+    ) -> None:
+        self.base_pos_m = tuple(float(v) for v in base_pos_m)
+        if len(self.base_pos_m) != 3 or not all(math.isfinite(v) for v in self.base_pos_m):
+            raise ValueError(f"robot.base_pos_m must be 3 finite numbers (m), got {base_pos_m!r}")
         self.config = config if config is not None else ik.IKConfig()
         self.last: ik.IKResult | None = None
 
@@ -36,12 +48,12 @@ class OmyKinematics:
         pos, rot = arm.forward(np.asarray(joints, dtype=np.float64)[:6])
         q = mat_to_quat(arm.upp_rotation(rot))
         q = q if q[0] >= 0 else -q
-        return np.concatenate([arm.base_to_world(pos), q])
+        return np.concatenate([arm.base_to_world(pos, self.base_pos_m), q])
 
     def ik(self, pose: np.ndarray, seed: np.ndarray) -> np.ndarray | None:
         """Arm joints (6,) for ``pose`` (tool down; its yaw), seeded with ``seed``; None if unsolved."""
         pose = np.asarray(pose, dtype=np.float64)
-        target = arm.world_to_base(pose[:3])
+        target = arm.world_to_base(pose[:3], self.base_pos_m)
         self.last = ik.solve(
             target,
             yaw_of(pose[3:]),

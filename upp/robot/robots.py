@@ -75,7 +75,7 @@ def open_robot(node: DictConfig, needs_objects: bool) -> Iterator[Robot]:
                 "is null: give the topic of an object tracker (geometry_msgs/PoseArray), or deploy a "
                 "camera policy (experiment=cpu_vision)"
             )
-        backend = OmyBackend(config, OmyKinematics())
+        backend = OmyBackend(config, OmyKinematics(tuple(node.base_pos_m)))
         try:
             yield Robot(backend, config.url)
         finally:
@@ -96,7 +96,8 @@ def open_robot(node: DictConfig, needs_objects: bool) -> Iterator[Robot]:
     server_cfg = SimServerConfig(**{k: v for k, v in server.items() if k in server_keys})
     omy = omy_config(node)
     with SimServerThread(lambda: SimArm(arm_cfg), omy, server_cfg) as sim:
-        backend = OmyBackend(dataclasses.replace(omy, url=sim.url), OmyKinematics())
+        base = sim.call(lambda: sim.sim.robot.base_pos_m)  # the client's kinematics: where the sim's arm is
+        backend = OmyBackend(dataclasses.replace(omy, url=sim.url), OmyKinematics(base))
         try:
             yield Robot(
                 backend, sim.url, sim, {"stop_on_success": bool(server.get("stop_on_success", False))}

@@ -3,6 +3,8 @@
 # authors' launch files; object_poses_topic: a geometry_msgs/PoseArray from an object tracker, needed
 # only by policies that read object poses (the cpu preset's), null otherwise.
 kind: omy
+# The arm base (link0) in the policy's world frame (world = robot base on the rig: the origin).
+base_pos_m: [0.0, 0.0, 0.0]
 robot_type: omy
 url: ws://localhost:9090
 joint_names: [joint1, joint2, joint3, joint4, joint5, joint6, rh_r1_joint]

@@ -6,6 +6,7 @@ defaults:
   - omy
   - _self_
 kind: sim
+# base_pos_m: the simulated arm's own (below the table top), read from the simulator on start.
 robot_type: omy_sim
 object_poses_topic: /upp/object_poses
 server:

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from tests.robot.conftest import kinematics, nudge, run_ticks, trajectories
+from tests.robot.conftest import OMY, kinematics, nudge, run_ticks, trajectories
 from upp.robot.protocol import RobotError
 from upp.robot.safety import SafetyConfig, SafetyLayer
 from upp.runtime.guard import GuardConfig
@@ -17,20 +17,23 @@ from upp.runtime.guard import GuardConfig
 def test_a_dropped_connection_holds_then_reconnects_and_sends_nothing_stale(sim, backend):
     layer = SafetyLayer(backend, GuardConfig(), SafetyConfig(max_hold_s=8.0))
     run_ticks(layer, nudge(), 3)
-    assert backend.sent == 3
-    dropped = sim.call(sim.server.drop_clients)
-    assert dropped == 1
+    time.sleep(0.05)
+    assert backend.sent == 3 == len(trajectories(sim))
+    assert sim.call(sim.server.drop_clients) == 1
     t_drop = time.monotonic()
     during = run_ticks(layer, nudge(), 100, until=lambda: backend.connected)
-    reconnect_s = time.monotonic() - t_drop
-    after = run_ticks(layer, nudge(), 4)
-    assert any("stale_joints" in r.events for r in during) and not any(r.sent for r in during)
-    assert backend.disconnects == 1 and sim.server.connections_opened == 2
-    assert reconnect_s < 5.0
+    t_back = time.monotonic()
+    after = run_ticks(layer, nudge(), 5)
+    first_stale = next(i for i, r in enumerate(during) if "stale_joints" in r.events)
+    assert first_stale <= 3 and not any(r.sent for r in during[first_stale:])  # held until the link is back
+    assert t_back - t_drop < 5.0 and backend.disconnects == 1 and sim.server.connections_opened == 2
     assert sum(r.sent for r in after) >= 3  # fresh data again: commands flow
-    # nothing queued while the link was down reached the robot late: the server got exactly what
-    # the client sent while connected
-    assert len(trajectories(sim)) == backend.sent
+    time.sleep(0.05)
+    # Nothing queued while the link was down reached the robot late: every trajectory after the drop
+    # arrived after the reconnection; at most the one command in flight at the drop was lost.
+    received = sim.server.received_on(OMY.trajectory_topic)
+    assert not any(t_drop < r.t_s < t_back for r in received)
+    assert backend.sent - 1 <= len(received) <= backend.sent
     assert backend.dropped >= 1  # the hold at the start of the spell could not be sent
 
 

@@ -234,21 +234,34 @@ class OmyBackend:
             raise RobotError("the backend was stopped; open a new one to command the arm again")
         self._send(joints)
 
-    def _send(self, joints: np.ndarray) -> bool:
+    def _send(self, joints: np.ndarray) -> threading.Event:
+        """Hand a command to roslibpy's event loop, which publishes it only if the link is up there
+        (the connection state and roslibpy's queue live in that thread: checked anywhere else, a
+        command could slip into the queue of a dropping connection and reach the arm late)."""
         import roslibpy
 
         n = 7 if self.config.command_gripper else 6
-        if not self.connected:
-            self.dropped += 1
-            log.warning(
-                "rosbridge at %s is down: command not sent (%d dropped)", self.config.url, self.dropped
-            )
-            return False
-        msg = messages.joint_trajectory(self.config.joint_names[:n], joints[:n], self.config.point_time_s)
-        self._trajectory.publish(roslibpy.Message(msg))
+        msg = roslibpy.Message(
+            messages.joint_trajectory(self.config.joint_names[:n], joints[:n], self.config.point_time_s)
+        )
         self._last_command = joints.copy()
-        self.sent += 1
-        return True
+        done = threading.Event()
+        self.ros.call_later(0, lambda: self._publish_if_connected(msg, done))
+        return done
+
+    def _publish_if_connected(self, msg: Any, done: threading.Event) -> None:
+        """In roslibpy's event loop: publish, or count the command as dropped."""
+        try:
+            if not (self._connected.is_set() and self.ros.is_connected):
+                self.dropped += 1
+                log.warning(
+                    "rosbridge at %s is down: command not sent (%d dropped)", self.config.url, self.dropped
+                )
+                return
+            self._trajectory.publish(msg)
+            self.sent += 1
+        finally:
+            done.set()
 
     def command(self, pose: np.ndarray) -> bool:
         obs = self.observe()
@@ -258,20 +271,23 @@ class OmyBackend:
         self.command_joints(joints)
         return True
 
-    def hold(self) -> None:
+    def hold(self) -> threading.Event | None:
         """Re-send the last command (the arm settles where it was going); before any command, the
-        measured joints."""
+        measured joints. Returns the event set once the command went out (or was dropped)."""
         if self._last_command is not None:
-            self._send(self._last_command)
-            return
+            return self._send(self._last_command)
         msgs, _ = self._latest.get()
         if "joints" in msgs:
-            self._send(messages.parse_joint_state(msgs["joints"], self.config.joint_names))
+            return self._send(messages.parse_joint_state(msgs["joints"], self.config.joint_names))
+        return None
 
     def stop(self) -> None:
+        """Hold, and wait (1 s at most) until the hold went out: a close right after must not cut it."""
         if not self._stopped:
-            self.hold()
+            done = self.hold()
             self._stopped = True
+            if done is not None and not done.wait(timeout=1.0):
+                log.warning("the final hold to %s did not go out within 1 s", self.config.url)
 
     def close(self) -> None:
         for topic in self._topics:

@@ -165,6 +165,7 @@ class OmyBackend:
 
     def _on_close(self, *_: Any) -> None:
         if self._connected.is_set():
+            self.disconnects += 1
             log.warning(
                 "rosbridge connection to %s lost; reconnecting (the arm holds its last command)",
                 self.config.url,
@@ -172,7 +173,7 @@ class OmyBackend:
         self._connected.clear()
 
     def _on_ready(self, *_: Any) -> None:
-        if not self._connected.is_set():
+        if self.disconnects and not self._connected.is_set():
             log.warning("rosbridge connection to %s is back", self.config.url)
         self._connected.set()
 

@@ -1,7 +1,7 @@
 """The simulated OM-Y as the rosbridge server's robot: the arm env at joint level, and its judge.
 
-:class:`SimArm` holds an :class:`upp.arm.env.ArmPushEnv` (a PushEnv with the MuJoCo OM-Y: the same
-scenes, cameras, prompts and goal predicates) reset on one scene, and offers what
+:class:`SimArm` holds an :class:`upp.arm.sim.ArmSim` (the MuJoCo OM-Y at joint level over an
+``ArmPushEnv``: PushEnv's scenes, cameras, prompts and goal predicates) reset on one scene, and offers what
 :class:`~upp.robot.sim_server.SimOmy` drives: measured joints, joint targets, one physics step, the
 two cameras, the objects' poses. It also knows what a real rig cannot: the scene's own prompt
 (:meth:`SimArm.scene_prompt`, as PushEnv samples it), the task a given prompt resolves to with the
@@ -44,7 +44,7 @@ class SimArm:
 
     def __init__(self, config: SimArmConfig) -> None:
         from upp.arm.config import ArmEnvConfig
-        from upp.arm.env import ArmPushEnv
+        from upp.arm.sim import ArmSim
 
         self.config = config
         env_cfg = ArmEnvConfig(
@@ -53,8 +53,9 @@ class SimArm:
             image_width_px=int(config.image_width_px),
             image_height_px=int(config.image_height_px),
         )
-        self.env = ArmPushEnv(env_cfg)
-        self.env.reset(seed=int(config.seed))
+        self.arm = ArmSim(env_cfg)
+        self.arm.reset(seed=int(config.seed))
+        self.env = self.arm.env  # the judge's view: I0's segmentation, the table camera, the objects
         self.physics_dt_s = float(env_cfg.physics_dt_s)
         self.base_pos_m = tuple(float(v) for v in env_cfg.arm.base_pos_m)
         self._task: TaskSpec = self.env.task
@@ -62,25 +63,25 @@ class SimArm:
 
     # ------------------------------------------------------------------------------ the robot
     def joint_positions(self) -> np.ndarray:
-        return self.env.joint_positions()
+        return self.arm.joint_positions()
 
     def command_joints(self, joints: np.ndarray) -> None:
-        self.env.command_joints(joints)
+        self.arm.command_joints(joints)
 
     def step(self) -> None:
-        self.env.advance(1)
+        self.arm.step(1)
 
     def render(self, camera: str) -> np.ndarray:
-        return self.env.render_camera(camera)
+        return self.arm.render(camera)
 
     def object_poses(self) -> np.ndarray:
         return self.env.object_poses()
 
     def ee_pose(self) -> np.ndarray:
-        return self.env.ee_pose()
+        return self.arm.ee_pose()
 
     def close(self) -> None:
-        self.env.close()
+        self.arm.close()
 
     # ------------------------------------------------------------------------------ the judge
     def scene_prompt(self) -> Prompt:

@@ -98,8 +98,13 @@ def test_a_signal_holds_the_arm_and_closes_a_valid_dataset(tmp_path, sig):
 
 
 def test_the_shipped_policy_pushes_on_the_simulated_omy(tmp_path):
-    """robot=sim: the server in the deploy process, the scene's own prompt; the simulation judges."""
-    cmd = deploy_cmd(
+    """robot=sim: the server in the deploy process, the scene's own prompt; the simulation judges.
+    ``deploy(cfg)`` in this process (the config composed as upp-deploy composes it) saves the
+    interpreter start; the client and server are the real ones all the same."""
+    from tests.hydra_utils import compose_config
+    from upp.robot.deploy import deploy
+
+    overrides = deploy_cmd(
         tmp_path,
         "robot=sim",
         f"robot.server.scene={SCENE}",
@@ -108,13 +113,12 @@ def test_the_shipped_policy_pushes_on_the_simulated_omy(tmp_path):
         "robot.server.image_height_px=120",
         "prompt.task=scene",
         "max_ticks=60",
-    )
-    res = subprocess.run(cmd, cwd=REPO_ROOT, env=env(), capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
-    summary = json.loads((tmp_path / "run" / "deploy_summary.json").read_text())
+    )[3:]
+    summary = deploy(compose_config("deploy", overrides, output_dir=tmp_path / "run"))
     sim = summary["sim"]
     print(json.dumps({k: summary[k] for k in ("outcome", "ticks", "safety", "sim")}, indent=1))
-    assert summary["backend"]["sent"] >= 0.8 * summary["ticks"]
+    assert summary["exit_code"] == 0 and summary["backend"]["sent"] >= 0.8 * summary["ticks"]
     assert sim["goal_error_m"] < sim["initial_goal_error_m"]  # the block moved toward the prompted goal
     row = episode_row(tmp_path / "datasets" / "deploy")
     assert row["tasks"][0] == "displacement" and row["length"] == summary["ticks"]
+    assert row["upp/outcome"] == summary["outcome"]

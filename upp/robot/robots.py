@@ -56,7 +56,18 @@ class Robot:
 
     def evaluation(self) -> dict[str, Any]:
         """The simulation's verdict for the summary (``{}`` on a real arm)."""
-        return {} if self.sim is None else {"sim": self.arm(lambda arm: arm.summary())}
+        if self.sim is None:
+            return {}
+        c = self.sim.sim.counters
+        server = {
+            "sim_time_s": round(self.sim.sim.sim_time_s, 3),
+            "lag_s": round(c.lag_s, 3),
+            "trajectories": c.trajectories,
+            "refused": c.refused,
+            "joint_states": c.joint_states,
+            "images": c.images,
+        }
+        return {"sim": self.arm(lambda arm: arm.summary()), "sim_server": server}
 
 
 @contextmanager

@@ -60,6 +60,12 @@ class EpisodeRecorder:
         self.frames: dict[str, list[np.ndarray]] = {
             k: [] for k in (*keys.CAMERAS, keys.STATE, keys.ACTION, keys.ENV_STATE)
         }
+        if (self.root / "meta" / "info.json").exists():
+            self._writer().close()  # an existing dataset must take these frames: checked before the run
+
+    def _writer(self) -> LeRobotWriter:
+        features = push_features(self.image_hw, self.image_hw, self.prompt.image_size)
+        return LeRobotWriter(self.root, features, fps=self.fps, robot_type=self.robot_type, video=self.video)
 
     def __len__(self) -> int:
         return len(self.frames[keys.STATE])
@@ -87,8 +93,5 @@ class EpisodeRecorder:
             env_state=f[keys.ENV_STATE],
             metadata=dict(metadata),
         )
-        features = push_features(self.image_hw, self.image_hw, self.prompt.image_size)
-        with LeRobotWriter(
-            self.root, features, fps=self.fps, robot_type=self.robot_type, video=self.video
-        ) as w:
-            return w.add_episode(episode)
+        with self._writer() as writer:
+            return writer.add_episode(episode)

@@ -193,9 +193,8 @@ class SimOmy:
                             image = messages.compressed_image(self.robot.render(camera), cfg.jpeg_quality)
                             await self.server.publish(topic, image)
                     self.counters.images += 1
-            pause = min(next_joint, next_camera, self._sim_t + self.robot.physics_dt_s) - (
-                loop.time() - wall0
-            )
+            # sleep to the next publication; the physics catches up with the wall clock on waking
+            pause = min(next_joint, next_camera) - (loop.time() - wall0)
             await asyncio.sleep(max(pause, 0.0))
 
     def shutdown(self) -> None:

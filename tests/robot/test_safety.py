@@ -141,6 +141,16 @@ def test_an_ik_failure_holds(rig):
     assert result.events == ["ik_failed", "held"] and backend.sent == [] and backend.holds == 1
 
 
+def test_after_a_hold_the_next_step_starts_from_the_arm_not_the_refused_command(rig):
+    backend, clock = rig
+    layer = SafetyLayer(backend, GuardConfig(max_step_m=0.05), SafetyConfig(), clock=clock)
+    backend.fail_ik = True
+    layer.tick(lambda obs: HOME + np.array([0.04, 0, 0, 0, 0, 0, 0]))  # refused: the arm stays
+    backend.fail_ik = False
+    result = layer.tick(lambda obs: HOME + np.array([0.10, 0, 0, 0, 0, 0, 0]))
+    assert result.sent and backend.sent[-1][0] == pytest.approx(HOME[0] + 0.05)  # not 0.04 + 0.05
+
+
 def test_dry_run_logs_and_sends_nothing(rig, caplog):
     backend, clock = rig
     layer = SafetyLayer(backend, GuardConfig(), SafetyConfig(dry_run=True), clock=clock)

@@ -34,6 +34,14 @@ def test_step_and_yaw_step_are_limited_from_the_previous_command():
     assert guard.report()["clipped_step"] == 2 and guard.report()["clipped_yaw_step"] == 2
 
 
+def test_after_a_rebase_the_step_is_measured_from_the_measured_pose():
+    guard = MotionGuard(GuardConfig(max_step_m=0.05))
+    guard(yaw_pose(0.45, 0.0, 0.008, 0.0), HOME)  # commanded 0.35, never executed
+    guard.rebase()
+    again = guard(yaw_pose(0.45, 0.0, 0.008, 0.0), HOME)
+    assert again[0] == pytest.approx(0.35) and guard.report()["clipped_step"] == 2
+
+
 def test_box_and_floor_clip_and_nan_holds():
     guard = MotionGuard(GuardConfig(max_step_m=10.0))
     out = guard(yaw_pose(5.0, -5.0, -1.0, 0.0), HOME)

@@ -3,11 +3,11 @@
 #   upp-deploy checkpoint=run/last.ckpt robot=omy robot.url=ws://192.168.0.10:9090 prompt.task=... safety.dry_run=true
 # Ctrl-C / SIGTERM: the arm holds, the episode so far is saved. docs/robot.md has the details.
 defaults:
-  - _self_
   - paths: default
   - guard: default
   - robot: sim
   - hydra: default
+  - _self_
 
 task_name: deploy
 # A .ckpt from upp-train, a .pt from upp-export, or a shipped policy's name (cpu_x3, cpu_x3.pt).
@@ -22,6 +22,14 @@ prompt:
   image_size: null
 control_hz: 10
 max_ticks: 300
+# Pushing is planar: every command rides at the pushing height, as PushEnv enforces it (its
+# EnvConfig.ee_height_m); null: the policy's own z (still clipped to guard.z_m).
+push_height_m: 0.008
+# The pose limits per tick: PushEnv's tracking limits, under which the policies were trained (its
+# EnvConfig.max_step_m / max_yaw_step_rad); a robot's joint controller follows whatever it is sent.
+guard:
+  max_step_m: 0.02
+  max_yaw_step_rad: 0.2
 # The safety layer (upp.robot.safety.SafetyConfig); the pose limits are the guard group's.
 safety:
   max_joint_step_rad: 0.6

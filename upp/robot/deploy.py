@@ -202,8 +202,13 @@ def deploy(cfg: DictConfig) -> dict[str, Any]:
     if cfg.noise_seed is not None:
         torch.manual_seed(int(cfg.noise_seed))
 
+    height = None if cfg.push_height_m is None else validate.number("push_height_m", cfg.push_height_m, 0.0)
+
     def act(obs: Observation) -> np.ndarray:
-        return controller.act(policy_inputs(obs, policy.observation_keys, policy.image_hw))[0].numpy()
+        action = controller.act(policy_inputs(obs, policy.observation_keys, policy.image_hw))[0].numpy()
+        if height is not None:
+            action[2] = height  # planar pushing, as PushEnv projects every command
+        return action
 
     t0 = time.monotonic()
     with open_robot(cfg.robot, needs_objects) as robot, stop_on_signals() as stop:

@@ -205,6 +205,7 @@ class SafetyLayer:
             self._hold(events, "joint step")
             return TickResult(False, obs, pose, joints, events)
         if self.config.dry_run:
+            self.guard.rebase()  # nothing moves: each dry-run command is a step from the real arm
             self.counts["dry_run"] += 1
             events.append("dry_run")
             log.info(
@@ -216,6 +217,7 @@ class SafetyLayer:
 
     def _hold(self, events: list[str], why: str) -> None:
         self._event(events, "held", why)
+        self.guard.rebase()  # the arm stays: the next step is measured from where it is
         if not self.config.dry_run:
             self.backend.hold()
 

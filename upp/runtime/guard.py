@@ -96,6 +96,11 @@ class MotionGuard:
         self.counts = Counter()
         self._last = None
 
+    def rebase(self) -> None:
+        """The last command was not executed (a robot held instead): measure the next step from
+        the measured pose again, as on the first tick; the counts stay."""
+        self._last = None
+
     def report(self) -> dict[str, int]:
         """``ticks`` and the count of every event in :data:`EVENTS` since :meth:`reset`."""
         return {"ticks": self.counts["ticks"], **{e: self.counts[e] for e in EVENTS}}

@@ -62,6 +62,7 @@ def deploy_episode(policy: str, scene: str, seed: int, max_ticks: int, out: Path
     summary = deploy(cfg)
     return {
         "seed": seed,
+        "outcome": summary["outcome"],
         "success": bool(summary["sim"]["success"]),
         "ticks": int(summary["ticks"]),
         "goal_error_m": round(summary["sim"]["goal_error_m"], 4),

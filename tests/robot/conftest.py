@@ -8,7 +8,11 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 import pytest
+import torchvision.ops  # noqa: F401  before any EGL render: see below
 
+# Importing torchvision.ops (it loads triton's bundled LLVM) after Mesa's llvmpipe has rendered
+# through EGL in the same process crashes it (SIGSEGV). upp-deploy loads the policy before it
+# starts a simulated arm; these tests start simulated arms before an in-process deploy loads one.
 from upp.robot.omy import OmyBackend, OmyConfig
 from upp.robot.safety import SafetyLayer, TickResult
 

@@ -53,7 +53,7 @@ LAYERS: list[dict[str, tuple[str, ...]]] = [
         ),
         "arm": ("upp.arm",),
     },
-    {"apps": ("upp.train", "upp.eval", "upp.collect", "upp.cli", "upp.structured", "upp.conf")},
+    {"apps": ("upp.train", "upp.eval", "upp.collect", "upp.robot", "upp.cli", "upp.structured", "upp.conf")},
 ]
 
 

@@ -37,6 +37,7 @@ GROUP_ROOTS = {
     "eval/suite": "eval",
     "guard": "eval",
     "expert": "collect",
+    "robot": "deploy",
 }
 # Groups placed at another package than their path in their root's defaults list.
 PACKAGES = {"eval/suite": "suite"}

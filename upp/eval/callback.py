@@ -1,4 +1,4 @@
-"""Lightning callback: roll the (EMA) policy out in PushEnv during and after training."""
+"""Lightning callback: roll the (EMA) policy out in PushEnv (or the arm env) during and after training."""
 
 from __future__ import annotations
 
@@ -19,12 +19,15 @@ log = logging.getLogger(__name__)
 
 class RolloutCallback(L.Callback):
     """Every ``every_n_epochs`` epochs (and at the end of training) run ``suite`` with the weights
-    used for evaluation (EMA when enabled) and log ``rollout/<row>/success_rate``, the continuous
+    used for evaluation (EMA when enabled) and log ``<prefix>/<row>/success_rate``, the continuous
     errors and mean episode length, plus one video per suite row (to wandb when it is a logger;
-    always kept on disk under ``<run>/rollouts/step_<N>/``).
+    always kept on disk under ``<run>/rollouts/step_<N>/``, ``<run>/<prefix>/step_<N>/`` for
+    another prefix).
 
     Args:
-        env: ``upp.sim.config.EnvConfig`` (its image size is set to the policy's).
+        env: ``upp.sim.config.EnvConfig`` (its image size is set to the policy's); the env it
+            names runs (``upp.sim.make_env``): an ``upp.arm.config.ArmEnvConfig`` rolls out on the
+            simulated OM-Y (``conf/callbacks/rollout_omy.yaml``).
         suite: a ``conf/eval/suite`` mapping (name, episodes_per_setting, settings).
         every_n_epochs: period in epochs; 0 = only at the end.
         at_end: also run when training ends.
@@ -32,6 +35,7 @@ class RolloutCallback(L.Callback):
         prompt_kind: ``human`` or ``vlm``.
         videos_per_setting: recorded episodes per suite row.
         image_hw: the policy's camera size (H, W); defaults to the policy's ``image_shape``.
+        prefix: the metrics' namespace (``rollout``; ``rollout_omy`` for the arm).
     """
 
     def __init__(
@@ -44,10 +48,14 @@ class RolloutCallback(L.Callback):
         prompt_kind: str = "human",
         videos_per_setting: int = 1,
         image_hw: tuple[int, int] | None = None,
+        prefix: str = "rollout",
     ) -> None:
         super().__init__()
         if every_n_epochs < 0:
             raise ValueError(f"every_n_epochs must be >= 0, got {every_n_epochs}")
+        if not isinstance(prefix, str) or not prefix or "/" in prefix:
+            raise ValueError(f"prefix must be a non-empty name without '/', got {prefix!r}")
+        self.prefix = prefix
         self.env = env
         self.suite = (
             OmegaConf.to_container(suite, resolve=True) if isinstance(suite, DictConfig) else dict(suite)
@@ -85,7 +93,8 @@ class RolloutCallback(L.Callback):
             loaded = LoadedPolicy.from_policy(policy, tuple(hw), describe={})
             env_config = dataclasses.replace(self.env, image_height_px=int(hw[0]), image_width_px=int(hw[1]))
             episodes = suite_episodes(self.suite, self.prompt_kind, self.videos_per_setting)
-            video_dir = Path(trainer.default_root_dir) / "rollouts" / f"step_{trainer.global_step:07d}"
+            folder = "rollouts" if self.prefix == "rollout" else self.prefix
+            video_dir = Path(trainer.default_root_dir) / folder / f"step_{trainer.global_step:07d}"
             summary, records = rollout_suite(
                 loaded,
                 env_config,
@@ -100,32 +109,34 @@ class RolloutCallback(L.Callback):
             policy.train(was_training)
             torch.set_num_threads(threads)
         metrics: dict[str, float] = {}
+        p = self.prefix
         for row, s in summary.items():
-            metrics[f"rollout/{row}/success_rate"] = s["success_rate"]
-            metrics[f"rollout/{row}/mean_length"] = s["mean_length"]
+            metrics[f"{p}/{row}/success_rate"] = s["success_rate"]
+            metrics[f"{p}/{row}/mean_length"] = s["mean_length"]
             for k, v in s["mean_errors"].items():
-                metrics[f"rollout/{row}/{k}"] = v
-        metrics["rollout/success_rate"] = sum(s["successes"] for s in summary.values()) / max(
+                metrics[f"{p}/{row}/{k}"] = v
+        metrics[f"{p}/success_rate"] = sum(s["successes"] for s in summary.values()) / max(
             1, sum(s["episodes"] for s in summary.values())
         )
         for logger in trainer.loggers:
             logger.log_metrics(metrics, step=trainer.global_step)
         trainer.callback_metrics.update({k: torch.tensor(v) for k, v in metrics.items()})
-        self._log_videos(trainer, records)
+        self._log_videos(trainer, records, p)
         self._last_step = trainer.global_step
         log.info(
-            "rollout at step %d: %s",
+            "%s at step %d: %s",
+            p,
             trainer.global_step,
             {k: round(v, 3) for k, v in metrics.items() if k.endswith("success_rate")},
         )
         return metrics
 
     @staticmethod
-    def _log_videos(trainer: L.Trainer, records: list[dict[str, Any]]) -> None:
+    def _log_videos(trainer: L.Trainer, records: list[dict[str, Any]], prefix: str) -> None:
         from lightning.pytorch.loggers import WandbLogger
 
         videos = {r["group"] or r["task"]: r["video"] for r in records if r.get("video")}
         for logger in trainer.loggers:
             if isinstance(logger, WandbLogger):
                 for row, path in videos.items():
-                    logger.log_video(f"rollout/{row}/video", [path], step=trainer.global_step, format=["mp4"])
+                    logger.log_video(f"{prefix}/{row}/video", [path], step=trainer.global_step, format=["mp4"])

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
+from tests.eval.rollout_checks import assert_rollout_logged
 from tests.hydra_utils import compose_config
 from upp.arm.config import ArmEnvConfig
 from upp.train import train
@@ -27,13 +27,5 @@ def test_omy_rollout_callback_logs_per_task_metrics_and_videos(tmp_path: Path):
         output_dir=tmp_path,
     )
     metrics = train(cfg)
-    for row in ("displacement", "grouping", "singulation"):
-        assert 0.0 <= metrics[f"rollout_omy/{row}/success_rate"] <= 1.0
-        limit = ArmEnvConfig(time_limit_s=0.5).max_ticks_for(row)
-        assert 1 <= metrics[f"rollout_omy/{row}/mean_length"] <= limit
-    assert math.isfinite(metrics["rollout_omy/displacement/distance_m"])
+    assert_rollout_logged(metrics, tmp_path, "rollout_omy", "rollout_omy", ArmEnvConfig(time_limit_s=0.5))
     assert not any(k.startswith("rollout/") for k in metrics)  # the PushEnv callback is not selected
-    videos = sorted((tmp_path / "rollout_omy").rglob("*.mp4"))
-    assert len(videos) == 3 and all(v.stat().st_size > 0 for v in videos)
-    logged = (tmp_path / "csv").rglob("metrics.csv")
-    assert any("rollout_omy/grouping/success_rate" in p.read_text() for p in logged)

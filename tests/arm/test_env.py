@@ -71,7 +71,7 @@ def test_a_short_episode_follows_the_commands_through_the_arm(arm_env):
     action = obs[keys.STATE].astype(np.float64)
     for _ in range(15):
         action[0] += 0.015  # 15 cm/s along +x: into the block
-        obs, reward, terminated, truncated, info = arm_env.step(action)
+        obs, _, _, _, info = arm_env.step(action)
         assert info["ik"]["ok"] and not info["action_changed"]["ik_hold"]
         assert np.linalg.norm(obs[keys.STATE][:2] - arm_env.ee_target()[:2]) < 6e-3  # tracking lag
         assert abs(obs[keys.STATE][2] - 0.008) < 2e-3

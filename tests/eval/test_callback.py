@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
+from tests.eval.rollout_checks import assert_rollout_logged
 from tests.hydra_utils import compose_config
 from upp.sim.config import EnvConfig
 from upp.train import train
@@ -27,12 +27,5 @@ def test_rollout_callback_logs_success_and_video(tmp_path: Path):
         output_dir=tmp_path,
     )
     metrics = train(cfg)
-    for row in ("displacement", "grouping", "singulation"):
-        assert 0.0 <= metrics[f"rollout/{row}/success_rate"] <= 1.0
-        limit = EnvConfig(time_limit_s=1.0).max_ticks_for(row)  # 1 s at 10 Hz (grouping: x2)
-        assert 1 <= metrics[f"rollout/{row}/mean_length"] <= limit
-    assert math.isfinite(metrics["rollout/displacement/distance_m"])
-    videos = sorted((tmp_path / "rollouts").rglob("*.mp4"))
-    assert len(videos) == 3 and all(v.stat().st_size > 0 for v in videos)
-    logged = (tmp_path / "csv").rglob("metrics.csv")
-    assert any("rollout/grouping/success_rate" in p.read_text() for p in logged)
+    # 1 s at 10 Hz (grouping: x2)
+    assert_rollout_logged(metrics, tmp_path, "rollout", "rollouts", EnvConfig(time_limit_s=1.0))

@@ -139,4 +139,6 @@ class RolloutCallback(L.Callback):
         for logger in trainer.loggers:
             if isinstance(logger, WandbLogger):
                 for row, path in videos.items():
-                    logger.log_video(f"{prefix}/{row}/video", [path], step=trainer.global_step, format=["mp4"])
+                    logger.log_video(
+                        f"{prefix}/{row}/video", [path], step=trainer.global_step, format=["mp4"]
+                    )

@@ -61,7 +61,9 @@ def make_eval_env(env_config: Any, conditioning: str, video_dir: str | None) -> 
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         die_with_parent(parent.pid)
     goal_fn = expert_goal_image if conditioning == "goal_image" else None
-    return EvalEnv(make_env(env_config), conditioning=conditioning, goal_image_fn=goal_fn, video_dir=video_dir)
+    return EvalEnv(
+        make_env(env_config), conditioning=conditioning, goal_image_fn=goal_fn, video_dir=video_dir
+    )
 
 
 def env_config_for(env_cfg: DictConfig | Any, image_hw: tuple[int, int]) -> Any:

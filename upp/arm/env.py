@@ -108,11 +108,15 @@ class ArmPushEnv(PushEnv):
 
     # ----------------------------------------------------------------------------- joint level
     def _move_joints(self, q7: np.ndarray, n_substeps: int) -> None:
-        m, d, act = self._model, self._data, self._arm.actuator
+        """Move the joint targets linearly to ``q7`` over ``n_substeps`` physics steps, with the
+        segment's velocity fed forward (``ArmHandles.lead_s``)."""
+        m, d, arm = self._model, self._data, self._arm
         start = self._q_cmd.copy()
+        lead = arm.lead_s * (q7 - start) / (n_substeps * m.opt.timestep)  # (7,) rad
         for k in range(1, n_substeps + 1):
-            d.ctrl[act] = start + (k / n_substeps) * (q7 - start)
+            d.ctrl[arm.actuator] = start + (k / n_substeps) * (q7 - start) + lead
             mujoco.mj_step(m, d)
+        d.ctrl[arm.actuator] = q7  # at rest until the next command
         self._q_cmd = q7.copy()
 
     def joint_positions(self) -> np.ndarray:

@@ -173,11 +173,15 @@ def arm_effector(root: ET.Element, world: ET.Element, cfg: EnvConfig, scene: Sce
 @dataclass(frozen=True)
 class ArmHandles:
     """The arm's addresses in a compiled model, resolved once: qpos / dof address and actuator id of
-    each of the 7 joints (``upp.arm.kinematics.JOINT_NAMES`` order)."""
+    each of the 7 joints (``upp.arm.kinematics.JOINT_NAMES`` order), and each servo's velocity
+    lead ``kv / kp`` (s): a target ``q_ref + lead * qd_ref`` gives the force
+    ``kp (q_ref - q) + kv (qd_ref - qd)``, a servo with velocity feed-forward (as a trajectory
+    controller sends), which follows a moving target without the lag of a damped servo."""
 
     qpos: np.ndarray  # (7,) int
     dof: np.ndarray  # (7,) int
     actuator: np.ndarray  # (7,) int
+    lead_s: np.ndarray  # (7,) float, kv / kp
 
     @classmethod
     def resolve(cls, model: mujoco.MjModel) -> ArmHandles:
@@ -191,6 +195,7 @@ class ArmHandles:
             qpos=np.array([model.jnt_qposadr[j] for j in joints], dtype=np.int64),
             dof=np.array([model.jnt_dofadr[j] for j in joints], dtype=np.int64),
             actuator=np.array(acts, dtype=np.int64),
+            lead_s=-model.actuator_biasprm[acts, 2] / model.actuator_gainprm[acts, 0],
         )
 
 

@@ -5,13 +5,14 @@
   pose; no step limit): the fraction reached (position error < 1 mm and orientation error < 1 deg;
   goal >= 99 %), mean / max errors of the reached points, iterations and time per solve. Run for
   the simulated base (92 mm below the table, ``upp.arm.kinematics.SIM_BASE_POS_M``) and, for
-  comparison, for a base standing on the table (the real rig) from the rig's push start pose.
+  comparison, for a base standing on the table (the real rig) from the rig's push start pose
+  (first yaw only: at tool down the yaw turns joint6 alone).
 - ``ticks``: IK as the arm env runs it, seeded with the previous tick's joints under the per-tick
   joint-step limit, along random 10 Hz paths (2 cm and 0.2 rad per tick, the env's limits): time
   per tick and the fraction of held ticks.
 - ``tracking``: the arm env's EE lag behind its target while driven at 20 cm/s (mm).
 
-    python scripts/bench_arm_ik.py [--step 0.01] [--yaws 0 0.5 -1.0 1.5708 3.1416] [--paths 20]
+    python scripts/bench_arm_ik.py [--step 0.01] [--yaws 0 1.5708 -2.5 3.1416] [--paths 20]
 """
 
 from __future__ import annotations
@@ -138,7 +139,7 @@ def tracking(n_ticks: int = 40) -> dict:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--step", type=float, default=0.01, help="grid step (m)")
-    ap.add_argument("--yaws", type=float, nargs="+", default=[0.0, 0.5, -1.0, 1.5708, 3.1416])
+    ap.add_argument("--yaws", type=float, nargs="+", default=[0.0, 1.5708, -2.5, 3.1416])
     ap.add_argument("--paths", type=int, default=20, help="random paths of the ticks section")
     ap.add_argument("--length", type=int, default=100, help="ticks per path")
     ap.add_argument("--seed", type=int, default=0)
@@ -150,7 +151,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     load = os.getloadavg()[0]
     result = {
         "grid_sim_base": grid(k.SIM_BASE_POS_M, k.Q_SIM_HOME, args.step, args.yaws),
-        "grid_base_on_table": grid((0.0, 0.0, 0.0), k.Q_PUSH_START, args.step, args.yaws),
+        # yaw turns joint6 alone at tool down: one yaw shows where a base on the table reaches
+        "grid_base_on_table": grid((0.0, 0.0, 0.0), k.Q_PUSH_START, args.step, args.yaws[:1]),
         "ticks": ticks(args.paths, args.length, np.random.default_rng(args.seed)),
         "tracking": tracking(),
         "yaws_rad": args.yaws,

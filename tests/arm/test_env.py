@@ -73,9 +73,9 @@ def test_a_short_episode_follows_the_commands_through_the_arm(arm_env):
         action[0] += 0.015  # 15 cm/s along +x: into the block
         obs, _, _, _, info = arm_env.step(action)
         assert info["ik"]["ok"] and not info["action_changed"]["ik_hold"]
-        assert np.linalg.norm(obs[keys.STATE][:2] - arm_env.ee_target()[:2]) < 6e-3  # tracking lag
-        assert abs(obs[keys.STATE][2] - 0.008) < 2e-3
-    assert obs[keys.STATE][0] == pytest.approx(0.18 + 15 * 0.015, abs=6e-3)
+        assert np.linalg.norm(obs[keys.STATE][:2] - arm_env.ee_target()[:2]) < 3e-3  # tracking lag
+        assert abs(obs[keys.STATE][2] - 0.008) < 1e-3
+    assert obs[keys.STATE][0] == pytest.approx(0.18 + 15 * 0.015, abs=3e-3)
     assert info["object_poses"][0, 0] > 0.31  # the arm pushed the block
     q = arm_env.joint_positions()
     assert q.shape == (7,) and np.all(q[:6] >= k.JOINT_LOWER_RAD) and np.all(q[:6] <= k.JOINT_UPPER_RAD)

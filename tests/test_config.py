@@ -38,6 +38,7 @@ GROUP_ROOTS = {
     "eval/suite": "eval",
     "guard": "eval",
     "expert": "collect",
+    "robot": "deploy",
 }
 # Groups that exist only under another group's option (the feature map of data=lerobot).
 NEEDS_OVERRIDES = {"data/features": ["data=lerobot"]}

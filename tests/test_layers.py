@@ -64,6 +64,7 @@ LAYERS: list[dict[str, tuple[str, ...]]] = [
             "upp.conf",
             "upp.perception",
             "upp.gui",
+            "upp.robot",
         )
     },
 ]

@@ -156,7 +156,7 @@ class PushEnv(gym.Env):
             self._renderer.close()
         cfg = self.config
         self._scene = scene
-        self._model, self._handles = build_model(scene, cfg)
+        self._model, self._handles = self._build_model(scene)
         self._data = mujoco.MjData(self._model)
         mujoco.mj_forward(self._model, self._data)
         self._target = np.array([*scene.ee_start_xy_m, wrap_angle(scene.ee_start_yaw_rad)])  # (x, y, yaw)
@@ -165,6 +165,11 @@ class PushEnv(gym.Env):
         self._renderer = SceneRenderer(
             self._model, self._handles, cfg.image_width_px, cfg.image_height_px, cfg.render
         )
+
+    def _build_model(self, scene: SceneSpec) -> tuple[mujoco.MjModel, SceneHandles]:
+        """The compiled model of ``scene`` (a subclass with another rig, e.g. the table-cleaning
+        gripper of ``upp.clean.env``, builds its own)."""
+        return build_model(scene, self.config)
 
     def _camera_model(self, cam_id: int, cam_cfg: CameraConfig) -> PinholeCamera:
         d = self._data

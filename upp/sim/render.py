@@ -17,7 +17,7 @@ BACKGROUND = -1
 
 
 class SceneRenderer:
-    """Renders ``(H, W, 3) uint8`` images and ``(H, W) int16`` object-index masks of a model."""
+    """Renders ``(H, W, 3) uint8`` images, ``(H, W)`` depth and ``(H, W) int16`` object-index masks of a model."""
 
     def __init__(
         self, model: mujoco.MjModel, handles: SceneHandles, width_px: int, height_px: int, cfg: RenderConfig
@@ -35,6 +35,16 @@ class SceneRenderer:
         """(H, W, 3) uint8 colour image from camera id ``camera``."""
         self._renderer.update_scene(data, camera=camera)
         return self._renderer.render()
+
+    def depth(self, data: mujoco.MjData, camera: int) -> np.ndarray:
+        """(H, W) float32 depth in m along the camera's optical axis (MuJoCo's linearised depth)."""
+        self._renderer.enable_depth_rendering()
+        try:
+            self._renderer.update_scene(data, camera=camera)
+            depth = self._renderer.render()
+        finally:
+            self._renderer.disable_depth_rendering()
+        return depth.astype(np.float32)
 
     def segmentation(self, data: mujoco.MjData, camera: int) -> np.ndarray:
         """(H, W) int16 object index per pixel, ``BACKGROUND`` (-1) where no object is seen."""

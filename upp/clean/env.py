@@ -78,11 +78,27 @@ class CleanConfig:
     settle_time_s: float = 0.4
 
     def __post_init__(self) -> None:
-        for name, n in (("pad_solref", 2), ("container_inner_m", 2), ("container_wall_m", 2), ("container_xy_m", 2)):
+        for name, n in (
+            ("pad_solref", 2),
+            ("container_inner_m", 2),
+            ("container_wall_m", 2),
+            ("container_xy_m", 2),
+        ):
             object.__setattr__(self, name, as_float_tuple(f"CleanConfig.{name}", getattr(self, name), n))
         check_positive(
-            self, "stroke_m", "grip_force_n", "jaw_kp", "jaw_damping", "pad_thickness_m", "pad_length_m",
-            "pad_friction", "travel_z_m", "carry_z_m", "release_z_m", "speed_m_s", "yaw_speed_rad_s",
+            self,
+            "stroke_m",
+            "grip_force_n",
+            "jaw_kp",
+            "jaw_damping",
+            "pad_thickness_m",
+            "pad_length_m",
+            "pad_friction",
+            "travel_z_m",
+            "carry_z_m",
+            "release_z_m",
+            "speed_m_s",
+            "yaw_speed_rad_s",
         )
         if self.carry_z_m <= self.container_wall_m[1] + 0.03:
             raise ValueError(
@@ -100,20 +116,42 @@ def _jaw_xml(root: ET.Element, env: EnvConfig, clean: CleanConfig, n_objects: in
     fh = np.array([g.finger_width_m, g.finger_thickness_m, g.finger_length_m]) / 2
     pt = clean.pad_thickness_m
     pad_h = np.array([g.finger_width_m / 2, pt / 2, clean.pad_length_m / 2])
-    for finger, pad, joint, fbody, sign in zip(FINGER_GEOMS, PAD_GEOMS, JAW_JOINTS, FINGER_BODIES, (1.0, -1.0), strict=True):
+    for finger, pad, joint, fbody, sign in zip(
+        FINGER_GEOMS, PAD_GEOMS, JAW_JOINTS, FINGER_BODIES, (1.0, -1.0), strict=True
+    ):
         fb = ET.SubElement(body, "body", name=fbody, gravcomp="1")
         # qpos = the pad face's distance from the jaw's centre plane: opening = 2 qpos.
         ET.SubElement(
-            fb, "joint", name=joint, type="slide", axis=_fmt([0, sign, 0]),
-            range=_fmt([0.0, clean.stroke_m / 2]), damping=_fmt(clean.jaw_damping),
+            fb,
+            "joint",
+            name=joint,
+            type="slide",
+            axis=_fmt([0, sign, 0]),
+            range=_fmt([0.0, clean.stroke_m / 2]),
+            damping=_fmt(clean.jaw_damping),
         )
         ET.SubElement(
-            fb, "geom", name=finger, type="box", size=_fmt(fh), pos=_fmt([0, sign * (pt + fh[1]), fh[2]]),
-            friction=_fmt([g.friction, 0.005, 0.0001]), rgba=_fmt(g.rgba), mass=_fmt(0.1 * g.mass_kg),
+            fb,
+            "geom",
+            name=finger,
+            type="box",
+            size=_fmt(fh),
+            pos=_fmt([0, sign * (pt + fh[1]), fh[2]]),
+            friction=_fmt([g.friction, 0.005, 0.0001]),
+            rgba=_fmt(g.rgba),
+            mass=_fmt(0.1 * g.mass_kg),
         )
         ET.SubElement(
-            fb, "geom", name=pad, type="box", size=_fmt(pad_h), pos=_fmt([0, sign * pt / 2, pad_h[2]]),
-            contype="0", conaffinity="0", rgba="0.1 0.1 0.1 1", mass=_fmt(0.005),
+            fb,
+            "geom",
+            name=pad,
+            type="box",
+            size=_fmt(pad_h),
+            pos=_fmt([0, sign * pt / 2, pad_h[2]]),
+            contype="0",
+            conaffinity="0",
+            rgba="0.1 0.1 0.1 1",
+            mass=_fmt(0.005),
         )
     contact = root.find("contact")
     ET.SubElement(contact, "exclude", body1=FINGER_BODIES[0], body2=FINGER_BODIES[1])
@@ -123,15 +161,25 @@ def _jaw_xml(root: ET.Element, env: EnvConfig, clean: CleanConfig, n_objects: in
     for pad in PAD_GEOMS:
         for i in range(n_objects):
             ET.SubElement(
-                contact, "pair", geom1=pad, geom2=object_name(i), condim="4",
-                friction=_fmt([mu, mu, 0.005, 0.0001, 0.0001]), solref=_fmt(clean.pad_solref),
+                contact,
+                "pair",
+                geom1=pad,
+                geom2=object_name(i),
+                condim="4",
+                friction=_fmt([mu, mu, 0.005, 0.0001, 0.0001]),
+                solref=_fmt(clean.pad_solref),
             )
     actuator = ET.SubElement(root, "actuator")
     f = clean.grip_force_n
     for joint in JAW_JOINTS:
         ET.SubElement(
-            actuator, "position", name=f"{joint}_act", joint=joint, kp=_fmt(clean.jaw_kp),
-            ctrlrange=_fmt([0.0, clean.stroke_m / 2]), forcerange=_fmt([-f, f]),
+            actuator,
+            "position",
+            name=f"{joint}_act",
+            joint=joint,
+            kp=_fmt(clean.jaw_kp),
+            ctrlrange=_fmt([0.0, clean.stroke_m / 2]),
+            forcerange=_fmt([-f, f]),
         )
 
 
@@ -150,7 +198,9 @@ def _container_xml(root: ET.Element, clean: CleanConfig) -> None:
         "wall_yn": ([ix / 2, t / 2, h / 2], [0, -iy / 2 - t / 2, h / 2]),
     }
     for name, (size, pos) in parts.items():
-        ET.SubElement(body, "geom", name=f"{CONTAINER}_{name}", type="box", size=_fmt(size), pos=_fmt(pos), rgba=rgba)
+        ET.SubElement(
+            body, "geom", name=f"{CONTAINER}_{name}", type="box", size=_fmt(size), pos=_fmt(pos), rgba=rgba
+        )
 
 
 def clean_scene_xml(scene: SceneSpec, env: EnvConfig, clean: CleanConfig) -> str:
@@ -168,6 +218,7 @@ class MotionLog:
 
     frames: list[np.ndarray] = field(default_factory=list)
 
+
 class CleanEnv(PushEnv):
     """PushEnv with the cleaning rig: ``step`` pushes as usual (jaw held at the pushing gap);
     :meth:`grasp_and_deliver` runs a top-down grasp, lift, carry and release that physics decides.
@@ -183,8 +234,12 @@ class CleanEnv(PushEnv):
     # ------------------------------------------------------------------------------- model
     def _build_model(self, scene: SceneSpec) -> tuple[mujoco.MjModel, SceneHandles]:
         model = mujoco.MjModel.from_xml_string(clean_scene_xml(scene, self.config, self.clean))
-        self._jaw_qpos = [int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)]) for j in JAW_JOINTS]
-        self._jaw_act = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{j}_act") for j in JAW_JOINTS]
+        self._jaw_qpos = [
+            int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)]) for j in JAW_JOINTS
+        ]
+        self._jaw_act = [
+            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{j}_act") for j in JAW_JOINTS
+        ]
         return model, SceneHandles.resolve(model, scene.n_objects)
 
     def _load(self, scene: SceneSpec) -> None:

@@ -62,12 +62,18 @@ class TopGrid:
     @classmethod
     def covering(cls, x_m: tuple[float, float], y_m: tuple[float, float], res_m: float) -> TopGrid:
         """The grid over the box ``x_m`` x ``y_m`` (m) at ``res_m`` per cell."""
-        return cls(x_m[0], y_m[0], res_m, (math.ceil((x_m[1] - x_m[0]) / res_m), math.ceil((y_m[1] - y_m[0]) / res_m)))
+        return cls(
+            x_m[0],
+            y_m[0],
+            res_m,
+            (math.ceil((x_m[1] - x_m[0]) / res_m), math.ceil((y_m[1] - y_m[0]) / res_m)),
+        )
 
     def cell_xy(self, i: float | np.ndarray, j: float | np.ndarray) -> np.ndarray:
         """World xy (..., 2) of cell centres (i, j)."""
         return np.stack(
-            [self.x0_m + (np.asarray(i) + 0.5) * self.res_m, self.y0_m + (np.asarray(j) + 0.5) * self.res_m], -1
+            [self.x0_m + (np.asarray(i) + 0.5) * self.res_m, self.y0_m + (np.asarray(j) + 0.5) * self.res_m],
+            -1,
         )
 
     def cell_of(self, xy: np.ndarray) -> np.ndarray:
@@ -117,7 +123,7 @@ class GraspabilityConfig:
     fill_min: float = 0.15
     collision_max: float = 0.02
     blur_sigma_m: float = 0.02
-    score_min: float = 0.3
+    score_min: float = 0.2
     nms_radius_m: float = 0.025
     border_m: float = 0.015
     min_label_cells: int = 4
@@ -128,7 +134,9 @@ class GraspabilityConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "openings_m", tuple(float(w) for w in self.openings_m))
         if not self.openings_m or min(self.openings_m) <= 0:
-            raise ValueError(f"GraspabilityConfig.openings_m must be positive widths, got {self.openings_m!r}")
+            raise ValueError(
+                f"GraspabilityConfig.openings_m must be positive widths, got {self.openings_m!r}"
+            )
         check_positive(self, "n_angles", "blur_sigma_m", "nms_radius_m", "min_label_cells", "max_candidates")
         for name in ("fill_min", "collision_max", "score_min"):
             v = getattr(self, name)
@@ -213,7 +221,9 @@ def _local_maxima(g: np.ndarray, score_min: float, border: int) -> np.ndarray:
 class GraspEvaluator:
     """Fast Graspability over a height map; the kernels are built once per (opening, angle)."""
 
-    def __init__(self, grid: TopGrid, jaw: JawGeometry | None = None, config: GraspabilityConfig | None = None):
+    def __init__(
+        self, grid: TopGrid, jaw: JawGeometry | None = None, config: GraspabilityConfig | None = None
+    ):
         self.grid, self.jaw = grid, jaw or JawGeometry()
         self.config = cfg = config or GraspabilityConfig()
         too_wide = [w for w in cfg.openings_m if w > self.jaw.stroke_m]
@@ -235,7 +245,9 @@ class GraspEvaluator:
         if not np.all(np.isfinite(h)):
             raise ValueError("height map has non-finite cells; fill unknown cells before the evaluation")
         if labels is not None and np.shape(labels) != self.grid.shape:
-            raise ValueError(f"label map must have the grid's shape {self.grid.shape}, got {np.shape(labels)}")
+            raise ValueError(
+                f"label map must have the grid's shape {self.grid.shape}, got {np.shape(labels)}"
+            )
         return h
 
     def score_maps(self, height_m: np.ndarray) -> dict[tuple[float, int], tuple[np.ndarray, np.ndarray]]:
@@ -249,7 +261,9 @@ class GraspEvaluator:
             t = cv2.filter2D(w_t, -1, h_t, borderType=cv2.BORDER_CONSTANT)
             c = cv2.filter2D(w_c, -1, h_c, borderType=cv2.BORDER_CONSTANT)
             feasible = ((t >= cfg.fill_min) & (c <= cfg.collision_max)).astype(np.float32)
-            g = cv2.GaussianBlur(feasible, (self._blur[0],) * 2, self._blur[1], borderType=cv2.BORDER_CONSTANT)
+            g = cv2.GaussianBlur(
+                feasible, (self._blur[0],) * 2, self._blur[1], borderType=cv2.BORDER_CONSTANT
+            )
             out[key] = (g, t)
         return out
 
@@ -262,7 +276,9 @@ class GraspEvaluator:
         for (w, k), (g, t) in self.score_maps(height_m).items():
             for i, j in _local_maxima(g, cfg.score_min, border):
                 x, y = self.grid.cell_xy(i, j)
-                cand = GraspCandidate(float(x), float(y), float(self.angles[k]), w, float(g[i, j]), float(t[i, j]))
+                cand = GraspCandidate(
+                    float(x), float(y), float(self.angles[k]), w, float(g[i, j]), float(t[i, j])
+                )
                 if labels is not None:
                     spanned = self.spanned_objects(labels, int(i), int(j), w, k)
                     if not spanned:  # infeasible, or no object at all (the parked gripper, say)
@@ -272,7 +288,9 @@ class GraspEvaluator:
         raw.sort(key=lambda c: (-c.n_objects, -c.score, -c.fill))
         return self._nms(raw)
 
-    def spanned_objects(self, labels: np.ndarray, i: int, j: int, opening_m: float, k: int) -> tuple[int, ...] | None:
+    def spanned_objects(
+        self, labels: np.ndarray, i: int, j: int, opening_m: float, k: int
+    ) -> tuple[int, ...] | None:
         """Objects the contact region at cell (i, j) spans, or None when the multi-object grasp is
         infeasible (an object not cut across its short side, or the objects wider than the opening
         less the clearance)."""

@@ -41,7 +41,9 @@ def top_down_maps(
     pts = back_project_depth(depth_m, camera).reshape(-1, 3)
     seg = np.asarray(segmentation).reshape(-1)
     if seg.shape[0] != pts.shape[0]:
-        raise ValueError(f"segmentation must have the depth's shape {np.shape(depth_m)}, got {np.shape(segmentation)}")
+        raise ValueError(
+            f"segmentation must have the depth's shape {np.shape(depth_m)}, got {np.shape(segmentation)}"
+        )
     cells = grid.cell_of(pts[:, :2])
     ok = (
         np.all(cells >= 0, axis=1)

@@ -26,16 +26,19 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import mujoco
 import numpy as np
 
+from upp.prompt import Prompt
 from upp.sim.config import EnvConfig
 from upp.sim.env import PushEnv
 from upp.sim.geometry import wrap_angle
+from upp.sim.predicates import ObjectState
+from upp.sim.prompts import resolve_prompt
 from upp.sim.scene import FINGER_GEOMS, GRIPPER_BODY, SceneHandles, _fmt, object_name, scene_xml
-from upp.sim.spec import SceneSpec
+from upp.sim.spec import SceneSpec, TaskSpec
 from upp.validate import as_float_tuple, check_positive
 
 JAW_JOINTS = ("jaw_left", "jaw_right")
@@ -51,7 +54,8 @@ class CleanConfig:
     - Jaw: ``stroke_m`` 0-109 mm, ``grip_force_n`` per finger, ``jaw_kp`` (N/m) stiff enough
       that a closing finger saturates; ``pad_friction`` and ``pad_solref`` for the grip.
     - Container: inner size ``container_inner_m`` (x, y), wall height, centre ``container_xy_m``
-      beside the workspace (y below its -0.30 m edge), on the table.
+      beside the workspace (y below its -0.30 m edge), on the table. Releases fill it in slots
+      ``release_pitch_m`` apart along y, so that blocks land side by side rather than on one another.
     - Motion: ``travel_z_m`` over the objects, ``carry_z_m`` over the container walls,
       ``grasp_tip_z_m`` the fingertips' height in a grasp; speeds ``speed_m_s`` and ``yaw_speed_rad_s``.
     """
@@ -65,11 +69,12 @@ class CleanConfig:
     pad_friction: float = 0.9
     pad_solref: tuple[float, float] = (0.005, 1.0)
     container_inner_m: tuple[float, float] = (0.20, 0.12)
-    container_wall_m: tuple[float, float] = (0.006, 0.04)
-    container_xy_m: tuple[float, float] = (0.30, -0.39)
+    container_wall_m: tuple[float, float] = (0.006, 0.05)
+    container_xy_m: tuple[float, float] = (0.30, -0.38)
     travel_z_m: float = 0.08
-    carry_z_m: float = 0.11
-    release_z_m: float = 0.07
+    carry_z_m: float = 0.13
+    release_z_m: float = 0.09
+    release_pitch_m: float = 0.035
     grasp_tip_z_m: float = 0.006
     opening_margin_m: float = 0.015
     speed_m_s: float = 0.2
@@ -100,10 +105,10 @@ class CleanConfig:
             "speed_m_s",
             "yaw_speed_rad_s",
         )
-        if self.carry_z_m <= self.container_wall_m[1] + 0.03:
+        if self.carry_z_m <= self.container_wall_m[1] + 0.05:
             raise ValueError(
                 f"CleanConfig.carry_z_m={self.carry_z_m} must clear the container walls "
-                f"({self.container_wall_m[1]} m) with a carried block (0.03 m)"
+                f"({self.container_wall_m[1]} m) by 0.05 m, room for a carried block"
             )
 
 
@@ -252,10 +257,37 @@ class CleanEnv(PushEnv):
         self.sim_time_s = 0.0
         self._home = (*scene.ee_start_xy_m, wrap_angle(scene.ee_start_yaw_rad))
 
+    # ------------------------------------------------------------------------------ pushing
+    def begin_group(self, prompt: Prompt, max_ticks: int) -> TaskSpec:
+        """Start a Group primitive on the current state: the table image now is the prompt's I0,
+        the task is resolved from the prompt (ValueError when its pixels do not show two distinct
+        objects), and ``step`` runs until the grouping predicate holds or ``max_ticks`` pass."""
+        if int(max_ticks) < 1:
+            raise ValueError(f"max_ticks must be >= 1, got {max_ticks!r}")
+        self._require_scene()
+        self._i0 = self.table_image()
+        self._seg0 = self._renderer.segmentation(self._data, self._handles.table_camera)
+        task = resolve_prompt(prompt, self._seg0, self._table_cam)
+        self._prompt, self._task = prompt, task
+        self._tick, self._max_ticks = 0, int(max_ticks)
+        self._done = False
+        return task
+
+    def object_state(self) -> ObjectState:
+        """PushEnv's object state, with delivered objects never counted as tipped or off the
+        table (in the container they may lie tilted on one another)."""
+        state = super().object_state()
+        gone = self.delivered()
+        return replace(state, tipped=state.tipped & ~gone, off_table=state.off_table & ~gone)
+
     # -------------------------------------------------------------------------- accessors
     def opening(self) -> float:
         """Current distance between the pad faces (m)."""
         return float(self._data.qpos[self._jaw_qpos].sum())
+
+    def object_top_heights(self) -> np.ndarray:
+        """(N,) z (m) of the centres of the objects' top faces, resting flat."""
+        return self.object_heights() + self._handles.object_half_size_m[:, 2]
 
     def object_heights(self) -> np.ndarray:
         """(N,) z (m) of the object centres."""
@@ -266,7 +298,7 @@ class CleanEnv(PushEnv):
         (ix, iy), (_, h) = self.clean.container_inner_m, self.clean.container_wall_m
         p = self._data.xpos[self._handles.object_body]
         cx, cy = self.clean.container_xy_m
-        return (np.abs(p[:, 0] - cx) < ix / 2) & (np.abs(p[:, 1] - cy) < iy / 2) & (p[:, 2] < h + 0.01)
+        return (np.abs(p[:, 0] - cx) < ix / 2) & (np.abs(p[:, 1] - cy) < iy / 2) & (p[:, 2] < h + 0.03)
 
     def on_table(self) -> np.ndarray:
         """(N,) bool: the object rests on the table top (not delivered, not fallen, not held)."""
@@ -349,6 +381,8 @@ class CleanEnv(PushEnv):
         self.set_opening(0.0, wait_s=c.close_time_s)
         self.move_to(x_m, y_m, c.carry_z_m, yaw_rad)
         cx, cy = c.container_xy_m
+        slots = max(1, int((c.container_inner_m[1] - 0.03) // c.release_pitch_m) + 1)
+        cy += (int(before.sum()) % slots - (slots - 1) / 2) * c.release_pitch_m  # the next free slot
         self.move_to(cx, cy, c.carry_z_m, 0.0)
         self.move_to(cx, cy, c.release_z_m, 0.0)
         self.set_opening(c.stroke_m, wait_s=c.settle_time_s)

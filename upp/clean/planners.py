@@ -64,14 +64,16 @@ class RuleCosts:
     """Costs of the rule-based cover (in grasps). A pair is ``ready`` (one grasp takes both) when
     its centres are within ``ready_dist_m`` and its yaws within ``ready_yaw_rad``; a pair is worth
     grouping when ``push_base + push_per_m * distance + push_per_rad * yaw difference`` is below
-    one grasp and it lies within ``group_max_dist_m`` and ``group_max_yaw_rad``."""
+    one grasp and it lies within ``group_max_dist_m`` and ``group_max_yaw_rad``. The ready
+    thresholds are the grouping predicate's (``upp.sim.config.GoalThresholds``: 5 cm, 15 degrees),
+    so that a pair the policy has grouped is grasped, not pushed again."""
 
     grasp: float = 1.0
     push_base: float = 0.3
     push_per_m: float = 2.0
     push_per_rad: float = 0.6
-    ready_dist_m: float = 0.045
-    ready_yaw_rad: float = math.radians(12.0)
+    ready_dist_m: float = 0.05
+    ready_yaw_rad: float = math.radians(15.0)
     group_max_dist_m: float = 0.22
     group_max_yaw_rad: float = math.radians(60.0)
 

@@ -86,6 +86,13 @@ def _export(cfg: DictConfig) -> None:
     export_from_config(cfg)
 
 
+@hydra.main(config_path=CONFIG_DIR, config_name="clean", version_base="1.3")
+def _clean(cfg: DictConfig) -> None:
+    from upp.clean.run import run_cleaning
+
+    run_cleaning(cfg)
+
+
 def train_main() -> None:
     _check_config_dir()
     _train()
@@ -104,3 +111,8 @@ def eval_main() -> None:
 def export_main() -> None:
     _check_config_dir()
     _export()
+
+
+def clean_main() -> None:
+    _check_config_dir()
+    _clean()

@@ -30,6 +30,7 @@ from upp.clean.planners import Planner, PlannerInput, grasp_only
 from upp.clean.primitives import Observation, Pusher, label_at, observe, run_grasp, run_group
 from upp.clean.scene import CleaningSampler
 from upp.prompt import Prompt
+from upp.sim.spec import SceneSpec
 from upp.viz import EpisodeVideoWriter
 
 LOOPS = ("closed", "open")
@@ -124,11 +125,11 @@ class CleaningEpisode:
         return out
 
     # --------------------------------------------------------------------------------- run
-    def run(self, seed: int, video_path: str | None = None) -> dict[str, Any]:
-        """One episode of scene ``seed``; its record (JSON-able)."""
-        _cfg, env = self.config, self.env
+    def run(self, seed: int, video_path: str | None = None, scene: SceneSpec | None = None) -> dict[str, Any]:
+        """One episode of scene ``seed`` (or of ``scene``, seeded by ``seed``); its record (JSON-able)."""
+        env = self.env
         t0 = time.perf_counter()
-        scene = self.sampler.sample(seed)
+        scene = scene if scene is not None else self.sampler.sample(seed)
         env.reset(seed=seed, options={"scene": scene})
         writer = EpisodeVideoWriter(video_path) if video_path else None
         video = _Video(env, writer)
@@ -162,7 +163,7 @@ class CleaningEpisode:
         return record
 
     def _loop(self, record: dict[str, Any], video: _Video, rng: np.random.Generator) -> None:
-        cfg, _env = self.config, self.env
+        cfg = self.config
         attempts: Counter[tuple] = Counter()
         forbidden: set[frozenset[int]] = set()
         given_up: set[int] = set()

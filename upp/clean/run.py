@@ -71,7 +71,10 @@ def run_cleaning(cfg: DictConfig) -> dict[str, Any]:
     env_config = instantiate(cfg.env)
     guard = instantiate(cfg.guard) if cfg.get("guard") is not None else GuardConfig()
     vlm = VLMConfig(**OmegaConf.to_container(cfg.vlm, resolve=True))
-    policy = None
+    # The policy loads before the first render: importing torchvision once an EGL context exists
+    # crashed the process here (a segmentation fault in the import).
+    needs_policy = any(not c["grasp_only"] for c in conditions.values())
+    policy = load_policy_file(cfg.policy, device=cfg.device) if needs_policy else None
     env = CleanEnv(env_config)
     records: list[dict[str, Any]] = []
     try:
@@ -81,7 +84,6 @@ def run_cleaning(cfg: DictConfig) -> dict[str, Any]:
             )
             pusher = None
             if not ep_cfg.grasp_only:
-                policy = policy or load_policy_file(cfg.policy, device=cfg.device)
                 pusher = Pusher(policy, guard, noise_seed=int(cfg.noise_seed))
             planner = make_planner(cond["planner"], vlm)
             header = {

@@ -7,26 +7,14 @@ import math
 import numpy as np
 import pytest
 
+from tests.clean.conftest import make_scene
 from upp.clean.env import CleanEnv
 from upp.clean.graspability import TopGrid, block_height_map
 from upp.clean.heightmap import back_project_depth, top_down_maps
-from upp.sim.spec import ObjectSpec, SceneSpec, TaskSpec
-
-
-def _scene(poses: list[tuple[float, float, float]]) -> SceneSpec:
-    objs = tuple(ObjectSpec(*p, mass_kg=0.1, friction=0.5) for p in poses)
-    return SceneSpec(objs, TaskSpec("grouping", 0, target_index=1), (0.17, 0.0), 0.0)
-
-
-@pytest.fixture(scope="module")
-def env() -> CleanEnv:
-    e = CleanEnv()
-    yield e
-    e.close()
 
 
 def test_the_jaws_are_dynamic_actuated_bodies_never_children_of_the_mocap_body(env: CleanEnv) -> None:
-    env.reset(seed=0, options={"scene": _scene([(0.30, -0.05, 0.0), (0.30, 0.08, 0.0)])})
+    env.reset(seed=0, options={"scene": make_scene([(0.30, -0.05, 0.0), (0.30, 0.08, 0.0)])})
     m = env.model
     assert env.opening() == pytest.approx(env.config.gripper.finger_gap_m, rel=0.05)
     for name in ("finger_left_body", "finger_right_body"):
@@ -40,21 +28,21 @@ def test_the_jaws_are_dynamic_actuated_bodies_never_children_of_the_mocap_body(e
 
 
 def test_a_grasp_of_two_aligned_blocks_lifts_and_delivers_both(env: CleanEnv) -> None:
-    env.reset(seed=0, options={"scene": _scene([(0.30, -0.02, 0.05), (0.30, 0.02, 0.05)])})
+    env.reset(seed=0, options={"scene": make_scene([(0.30, -0.02, 0.05), (0.30, 0.02, 0.05)])})
     delivered = env.grasp_and_deliver(0.30, 0.0, 0.05, 0.09)
     assert delivered.tolist() == [True, True]
     assert env.on_table().tolist() == [False, False]
 
 
 def test_a_grasp_of_two_crossed_blocks_lifts_one(env: CleanEnv) -> None:
-    env.reset(seed=0, options={"scene": _scene([(0.30, -0.02, 0.0), (0.30, 0.035, math.pi / 4)])})
+    env.reset(seed=0, options={"scene": make_scene([(0.30, -0.02, 0.0), (0.30, 0.035, math.pi / 4)])})
     delivered = env.grasp_and_deliver(0.30, 0.0, 0.0, 0.10)
     assert delivered.sum() == 1
     assert env.on_table().sum() == 1
 
 
 def test_an_empty_grasp_delivers_nothing_and_the_gripper_returns_home(env: CleanEnv) -> None:
-    env.reset(seed=0, options={"scene": _scene([(0.30, -0.10, 0.0), (0.30, 0.10, 0.0)])})
+    env.reset(seed=0, options={"scene": make_scene([(0.30, -0.10, 0.0), (0.30, 0.10, 0.0)])})
     assert not env.grasp_and_deliver(0.40, 0.0, 0.0, 0.05).any()
     np.testing.assert_allclose(env.ee_pose()[:3], [0.17, 0.0, env.config.ee_height_m], atol=3e-3)
     assert env.opening() == pytest.approx(env.config.gripper.finger_gap_m, rel=0.1)
@@ -64,7 +52,7 @@ def test_an_empty_grasp_delivers_nothing_and_the_gripper_returns_home(env: Clean
 
 def test_the_height_map_from_the_depth_render_matches_the_true_blocks(env: CleanEnv) -> None:
     poses = [(0.30, -0.02, 0.0), (0.36, 0.12, 1.0), (0.24, -0.15, 2.0)]
-    env.reset(seed=0, options={"scene": _scene(poses)})
+    env.reset(seed=0, options={"scene": make_scene(poses)})
     depth, seg = env.depth_and_segmentation()
     table = back_project_depth(depth, env.table_camera)[seg < 0]
     assert np.median(np.abs(table[:, 2][table[:, 2] < 0.005])) < 1e-3  # the table back-projects onto z = 0

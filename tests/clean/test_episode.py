@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torchvision  # noqa: F401  (before any EGL context: importing it after one crashed the process)
 
+from tests.clean.conftest import make_scene
 from upp.clean.env import CleanEnv
 from upp.clean.episode import CleaningEpisode, EpisodeConfig
 from upp.clean.planners import OraclePlanner
@@ -16,19 +17,6 @@ from upp.clean.scene import CleaningSampler
 from upp.runtime.loading import load_policy_file
 from upp.sim.geometry import polygon_separation
 from upp.sim.scenes import footprint
-from upp.sim.spec import ObjectSpec, SceneSpec, TaskSpec
-
-
-def _scene(poses: list[tuple[float, float, float]]) -> SceneSpec:
-    objs = tuple(ObjectSpec(*p, mass_kg=0.1, friction=0.5) for p in poses)
-    return SceneSpec(objs, TaskSpec("grouping", 0, target_index=1), (0.17, 0.0), 0.0)
-
-
-@pytest.fixture(scope="module")
-def env() -> CleanEnv:
-    e = CleanEnv()
-    yield e
-    e.close()
 
 
 def test_the_cleaning_sampler_is_deterministic_and_keeps_objects_apart() -> None:
@@ -44,7 +32,7 @@ def test_the_cleaning_sampler_is_deterministic_and_keeps_objects_apart() -> None
 
 def test_open_loop_drops_the_step_whose_target_went_with_a_multi_object_grasp(env: CleanEnv) -> None:
     # A ready pair (side by side, aligned) and two singles: Grasp(0) takes 0 and 1, Grasp(1) is dropped.
-    scene = _scene([(0.30, -0.10, 0.0), (0.30, -0.065, 0.0), (0.36, 0.15, 1.2), (0.22, 0.12, 2.0)])
+    scene = make_scene([(0.30, -0.10, 0.0), (0.30, -0.065, 0.0), (0.36, 0.15, 1.2), (0.22, 0.12, 2.0)])
     runner = CleaningEpisode(env, OraclePlanner(), _NoPush(), EpisodeConfig(loop="open"))
     rec = runner.run(0, scene=scene)
     ops = [(s["op"], s["labels"], bool(s.get("dropped"))) for s in rec["steps"]]
@@ -70,7 +58,7 @@ def test_a_failed_group_is_retried_once_then_the_pair_is_grasped_singly(
     env: CleanEnv, pusher: Pusher
 ) -> None:
     # A near, similarly aligned pair: the oracle plans Group(0, 1); with a 2-tick bound it fails.
-    scene = _scene([(0.32, -0.08, 0.0), (0.32, 0.02, 0.15)])
+    scene = make_scene([(0.32, -0.08, 0.0), (0.32, 0.02, 0.15)])
     runner = CleaningEpisode(
         env, OraclePlanner(), pusher, EpisodeConfig(loop="closed", max_retries=1, group_max_ticks=2)
     )
@@ -85,7 +73,7 @@ def test_a_failed_group_is_retried_once_then_the_pair_is_grasped_singly(
 
 
 def test_the_grasp_only_baseline_never_pushes(env: CleanEnv) -> None:
-    scene = _scene([(0.32, -0.08, 0.0), (0.32, 0.02, 0.15)])
+    scene = make_scene([(0.32, -0.08, 0.0), (0.32, 0.02, 0.15)])
     rec = CleaningEpisode(env, OraclePlanner(), None, EpisodeConfig(grasp_only=True)).run(0, scene=scene)
     assert all(s["op"] == "grasp" for s in rec["steps"]) and rec["pushes"] == 0 and rec["success"]
 

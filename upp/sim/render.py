@@ -38,27 +38,26 @@ class SceneRenderer:
 
     def depth(self, data: mujoco.MjData, camera: int) -> np.ndarray:
         """(H, W) float32 depth in m along the camera's optical axis (MuJoCo's linearised depth)."""
-        self._renderer.enable_depth_rendering()
-        try:
-            self._renderer.update_scene(data, camera=camera)
-            depth = self._renderer.render()
-        finally:
-            self._renderer.disable_depth_rendering()
-        return depth.astype(np.float32)
+        return self._render_in_mode(data, camera, "depth").astype(np.float32)
 
     def segmentation(self, data: mujoco.MjData, camera: int) -> np.ndarray:
         """(H, W) int16 object index per pixel, ``BACKGROUND`` (-1) where no object is seen."""
-        self._renderer.enable_segmentation_rendering()
-        try:
-            self._renderer.update_scene(data, camera=camera)
-            seg = self._renderer.render()
-        finally:
-            self._renderer.disable_segmentation_rendering()
+        seg = self._render_in_mode(data, camera, "segmentation")
         ids, types = seg[..., 0], seg[..., 1]
         is_geom = (types == int(mujoco.mjtObj.mjOBJ_GEOM)) & (ids >= 0)
         out = np.full(ids.shape, BACKGROUND, dtype=np.int16)
         out[is_geom] = self._geom_to_object[ids[is_geom]]
         return out
+
+    def _render_in_mode(self, data: mujoco.MjData, camera: int, mode: str) -> np.ndarray:
+        """One render with ``depth`` or ``segmentation`` rendering switched on for it alone."""
+        r = self._renderer
+        getattr(r, f"enable_{mode}_rendering")()
+        try:
+            r.update_scene(data, camera=camera)
+            return r.render()
+        finally:
+            getattr(r, f"disable_{mode}_rendering")()
 
     def close(self) -> None:
         self._renderer.close()

@@ -20,6 +20,7 @@ from upp.sim.geometry import polygon_separation, rect_corners
 
 GRID = TopGrid.covering((0.10, 0.50), (-0.25, 0.25), 0.0025)
 BLOCK = (0.12, 0.03, 0.03)
+HALF_STEP = math.pi / GraspabilityConfig().n_angles / 2
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +52,7 @@ def test_a_single_block_is_grasped_at_its_centre_across_its_short_side(evaluator
     best = evaluator.evaluate(height, labels)[0]
     assert math.hypot(best.x_m - 0.30, best.y_m - 0.02) < 0.006
     # Across the short side: the opening axis is perpendicular to the block, within one angle step.
-    assert _angle_err(best.angle_rad, theta + math.pi / 2) <= math.pi / 12 / 2 + 1e-9
+    assert _angle_err(best.angle_rad, theta + math.pi / 2) <= HALF_STEP + 1e-9
     assert best.labels == (0,)
 
 
@@ -68,7 +69,7 @@ def test_two_aligned_blocks_rank_a_two_object_grasp_first_between_them(evaluator
     best = evaluator.evaluate(height, labels)[0]
     assert best.labels == (0, 1)
     assert math.hypot(best.x_m - 0.30, best.y_m) < 0.008
-    assert _angle_err(best.angle_rad, 0.1 + math.pi / 2) <= math.pi / 24 + 1e-9
+    assert _angle_err(best.angle_rad, 0.1 + math.pi / 2) <= HALF_STEP + 1e-9
     assert best.opening_m >= 0.07 + GraspabilityConfig().clearance_m  # both 30 mm blocks and the gap fit
 
 

@@ -27,7 +27,7 @@ from upp.clean.graspability import GraspCandidate, GraspEvaluator, TopGrid
 from upp.clean.overlay import cleaning_frame, jaw_line_px
 from upp.clean.plan import Plan, PlanError
 from upp.clean.planners import Planner, PlannerInput, grasp_only
-from upp.clean.primitives import Observation, Pusher, label_at, observe, run_grasp, run_group
+from upp.clean.primitives import ExpertPusher, Observation, Pusher, label_at, observe, run_grasp, run_group
 from upp.clean.scene import CleaningSampler
 from upp.prompt import Prompt
 from upp.sim.spec import SceneSpec
@@ -95,7 +95,7 @@ class CleaningEpisode:
         self,
         env: CleanEnv,
         planner: Planner,
-        pusher: Pusher | None,
+        pusher: Pusher | ExpertPusher | None,
         config: EpisodeConfig,
         sampler: CleaningSampler | None = None,
     ) -> None:

@@ -119,7 +119,7 @@ class GraspabilityConfig:
     """
 
     openings_m: tuple[float, ...] = (0.050, 0.080, 0.105)
-    n_angles: int = 12
+    n_angles: int = 18
     fill_min: float = 0.15
     collision_max: float = 0.02
     blur_sigma_m: float = 0.02
@@ -127,7 +127,7 @@ class GraspabilityConfig:
     nms_radius_m: float = 0.025
     border_m: float = 0.015
     min_label_cells: int = 4
-    max_object_extent_m: float = 0.05
+    max_object_extent_m: float = 0.042
     clearance_m: float = 0.006
     max_candidates: int = 20
 

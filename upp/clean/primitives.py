@@ -140,11 +140,15 @@ class Pusher:
         self._episode = 0
         self.needs_images = any(k in keys.CAMERAS for k in policy.observation_keys)
 
-    def reset(self, prompt: Prompt) -> None:
+    def reset(self, prompt: Prompt, env: CleanEnv) -> None:
+        """A new Group on ``env`` (its task already resolved from ``prompt``)."""
         goal = {keys.GOAL: env_tensor(keys.GOAL, prompt.goal_vector().astype(np.float32))}
         seed = None if self.noise_seed is None else self.noise_seed * 100_003 + self._episode
         self._episode += 1
         self.controller.reset(0, goal, noise_seed=seed)
+
+    def guard_report(self) -> dict[str, int]:
+        return self.controller.guard_report(0)
 
     def act(self, env: CleanEnv) -> np.ndarray:
         obs: dict[str, Any] = (
@@ -159,9 +163,38 @@ class Pusher:
         return self.controller.act(tensors)[0].numpy()
 
 
+class ExpertPusher:
+    """The scripted grouping expert (``upp.sim.experts``, the teleoperator's stand-in that made
+    the training data) in the Pusher's place: what the loop achieves with a good grouper. It reads
+    the true state; its prompt is the same as the policy's."""
+
+    def __init__(self, noise_seed: int = 0) -> None:
+        self.noise_seed = int(noise_seed)
+        self._episode = 0
+        self.controller = None
+        self._expert = None
+
+    def reset(self, prompt: Prompt, env: CleanEnv) -> None:
+        from upp.sim.experts import make_expert
+        from upp.sim.experts.rollout import planar_state
+
+        rng = np.random.default_rng(np.random.SeedSequence([self.noise_seed, self._episode, 0x6E0]))
+        self._episode += 1
+        self._expert = make_expert("grouping", env.config, rng=rng)
+        self._expert.reset(planar_state(env, env.ee_pose(), env.object_poses()), env.task)
+
+    def act(self, env: CleanEnv) -> np.ndarray:
+        from upp.sim.experts.rollout import planar_state
+
+        return self._expert.act(planar_state(env, env.ee_pose(), env.object_poses()))
+
+    def guard_report(self) -> dict[str, int]:
+        return {}
+
+
 def run_group(
     env: CleanEnv,
-    pusher: Pusher,
+    pusher: Pusher | ExpertPusher,
     u1: tuple[float, float],
     u2: tuple[float, float],
     max_ticks: int,
@@ -174,7 +207,7 @@ def run_group(
         task = env.begin_group(prompt, max_ticks)
     except ValueError as err:
         return {"success": False, "ticks": 0, "failure": f"prompt: {err}"}
-    pusher.reset(prompt)
+    pusher.reset(prompt, env)
     info: dict[str, Any] = {"success": False, "failure": "", "errors": {}}
     ticks = 0
     while True:
@@ -191,7 +224,7 @@ def run_group(
         "source": task.source_index,
         "target": task.target_index,
         "errors": {k: float(v) for k, v in info["errors"].items()},
-        "guard": pusher.controller.guard_report(0),
+        "guard": pusher.guard_report(),
     }
 
 

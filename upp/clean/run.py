@@ -22,7 +22,7 @@ from omegaconf import DictConfig, OmegaConf
 from upp.clean.env import CleanEnv
 from upp.clean.episode import CleaningEpisode, EpisodeConfig
 from upp.clean.planners import OraclePlanner, Planner, VLMLikePlanner
-from upp.clean.primitives import Pusher
+from upp.clean.primitives import ExpertPusher, Pusher
 from upp.clean.report import markdown, summarize
 from upp.clean.vlm import VLMConfig, VLMPlanner
 from upp.eval.records import EpisodeLog
@@ -73,7 +73,9 @@ def run_cleaning(cfg: DictConfig) -> dict[str, Any]:
     vlm = VLMConfig(**OmegaConf.to_container(cfg.vlm, resolve=True))
     # The policy loads before the first render: importing torchvision once an EGL context exists
     # crashed the process here (a segmentation fault in the import).
-    needs_policy = any(not c["grasp_only"] for c in conditions.values())
+    needs_policy = any(
+        not c["grasp_only"] and c.get("pusher", "policy") == "policy" for c in conditions.values()
+    )
     policy = load_policy_file(cfg.policy, device=cfg.device) if needs_policy else None
     env = CleanEnv(env_config)
     records: list[dict[str, Any]] = []
@@ -84,13 +86,22 @@ def run_cleaning(cfg: DictConfig) -> dict[str, Any]:
             )
             pusher = None
             if not ep_cfg.grasp_only:
-                pusher = Pusher(policy, guard, noise_seed=int(cfg.noise_seed))
+                kind = cond.get("pusher", "policy")
+                if kind not in ("policy", "expert"):
+                    raise ValueError(f"condition {name}: pusher must be 'policy' or 'expert', got {kind!r}")
+                pusher = (
+                    Pusher(policy, guard, noise_seed=int(cfg.noise_seed))
+                    if kind == "policy"
+                    else ExpertPusher(int(cfg.noise_seed))
+                )
             planner = make_planner(cond["planner"], vlm)
             header = {
                 "suite": suite.name,
                 "condition": name,
                 **cond,
-                "policy": None if policy is None or ep_cfg.grasp_only else policy.describe.get("file_sha256"),
+                "policy": None
+                if policy is None or ep_cfg.grasp_only or cond.get("pusher", "policy") != "policy"
+                else policy.describe.get("file_sha256"),
                 "episode": OmegaConf.to_container(cfg.episode),
                 "noise_seed": int(cfg.noise_seed),
             }

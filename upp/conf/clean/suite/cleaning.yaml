@@ -11,5 +11,8 @@ conditions:
   vlm_like_closed: {planner: vlm_like, loop: closed, grasp_only: false}
   grasp_only: {planner: oracle, loop: closed, grasp_only: true}
   vlm_closed: {planner: vlm, loop: closed, grasp_only: false}
-# Conditions run when `only` is null (vlm_closed needs a server: name it in `only`).
+  # Group by the scripted grouping expert instead of the policy: the loop's figures with a good grouper.
+  expert_closed: {planner: oracle, loop: closed, grasp_only: false, pusher: expert}
+# Conditions run when `only` is null (vlm_closed needs a server, expert_closed is a reference:
+# name them in `only`). A condition's `pusher` is `policy` (default) or `expert`.
 default: [oracle_open, oracle_closed, vlm_like_closed, grasp_only]

@@ -52,7 +52,7 @@ LAYERS: list[dict[str, tuple[str, ...]]] = [
             "upp.safe_instantiate",
         )
     },
-    {"apps": ("upp.train", "upp.eval", "upp.collect", "upp.cli", "upp.structured", "upp.conf")},
+    {"apps": ("upp.train", "upp.eval", "upp.collect", "upp.clean", "upp.cli", "upp.structured", "upp.conf")},
 ]
 
 

@@ -37,9 +37,10 @@ GROUP_ROOTS = {
     "eval/suite": "eval",
     "guard": "eval",
     "expert": "collect",
+    "clean/suite": "clean",
 }
 # Groups placed at another package than their path in their root's defaults list.
-PACKAGES = {"eval/suite": "suite"}
+PACKAGES = {"eval/suite": "suite", "clean/suite": "suite"}
 # Groups that are not real defaults-list groups of a root (hydra's own run-dir settings).
 NOT_GROUPS = {"hydra"}
 NEEDS_GPU = {("trainer", "gpu"), ("trainer", "ddp")}

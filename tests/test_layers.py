@@ -65,6 +65,7 @@ LAYERS: list[dict[str, tuple[str, ...]]] = [
             "upp.perception",
             "upp.gui",
             "upp.robot",
+            "upp.clean",
         )
     },
 ]

@@ -17,7 +17,7 @@ BACKGROUND = -1
 
 
 class SceneRenderer:
-    """Renders ``(H, W, 3) uint8`` images and ``(H, W) int16`` object-index masks of a model."""
+    """Renders ``(H, W, 3) uint8`` images, ``(H, W)`` depth and ``(H, W) int16`` object-index masks of a model."""
 
     def __init__(
         self, model: mujoco.MjModel, handles: SceneHandles, width_px: int, height_px: int, cfg: RenderConfig
@@ -36,19 +36,28 @@ class SceneRenderer:
         self._renderer.update_scene(data, camera=camera)
         return self._renderer.render()
 
+    def depth(self, data: mujoco.MjData, camera: int) -> np.ndarray:
+        """(H, W) float32 depth in m along the camera's optical axis (MuJoCo's linearised depth)."""
+        return self._render_in_mode(data, camera, "depth").astype(np.float32)
+
     def segmentation(self, data: mujoco.MjData, camera: int) -> np.ndarray:
         """(H, W) int16 object index per pixel, ``BACKGROUND`` (-1) where no object is seen."""
-        self._renderer.enable_segmentation_rendering()
-        try:
-            self._renderer.update_scene(data, camera=camera)
-            seg = self._renderer.render()
-        finally:
-            self._renderer.disable_segmentation_rendering()
+        seg = self._render_in_mode(data, camera, "segmentation")
         ids, types = seg[..., 0], seg[..., 1]
         is_geom = (types == int(mujoco.mjtObj.mjOBJ_GEOM)) & (ids >= 0)
         out = np.full(ids.shape, BACKGROUND, dtype=np.int16)
         out[is_geom] = self._geom_to_object[ids[is_geom]]
         return out
+
+    def _render_in_mode(self, data: mujoco.MjData, camera: int, mode: str) -> np.ndarray:
+        """One render with ``depth`` or ``segmentation`` rendering switched on for it alone."""
+        r = self._renderer
+        getattr(r, f"enable_{mode}_rendering")()
+        try:
+            r.update_scene(data, camera=camera)
+            return r.render()
+        finally:
+            getattr(r, f"disable_{mode}_rendering")()
 
     def close(self) -> None:
         self._renderer.close()

@@ -135,6 +135,12 @@ class PushingExpert(EdgeGuards, ContactPlanning, ABC):
         assert self.task is not None, "call reset() first"
         return self.task.source_index
 
+    @property
+    def pushed(self) -> int:
+        """The block the push machine pushes: the prompted one (a skill may push another for a
+        while; the grouping expert brings its target the last centimetres, ``GroupingMode.FETCH``)."""
+        return self.source
+
     def act(self, state: PlanarState) -> np.ndarray:
         """The next action (7,) [x, y, z, qw, qx, qy, qz] for ``state`` (observed before acting)."""
         if self.tracker is None:
@@ -163,7 +169,7 @@ class PushingExpert(EdgeGuards, ContactPlanning, ABC):
 
     def _start_retreat(self, state: PlanarState, reason: str) -> None:
         self.stats.count(reason)
-        box = state.box(self.source)
+        box = state.box(self.pushed)
         if self.plan is not None:
             away = face_normal(box, self.plan.contact.face)
             if reason == "stalled":
@@ -190,7 +196,7 @@ class PushingExpert(EdgeGuards, ContactPlanning, ABC):
 
     def _approach(self, state: PlanarState, intent: PushIntent) -> tuple[np.ndarray, float, float] | None:
         assert self.tracker is not None
-        box = state.box(self.source)
+        box = state.box(self.pushed)
         if self.plan is not None:
             moved = np.linalg.norm(box.center - self.plan.source_pose[:2])
             turned = abs(angle_diff_mod_pi(box.theta, self.plan.source_pose[2]))
@@ -230,7 +236,7 @@ class PushingExpert(EdgeGuards, ContactPlanning, ABC):
 
     def _push(self, state: PlanarState, intent: PushIntent) -> tuple[np.ndarray, float, float] | None:
         assert self.tracker is not None and self.plan is not None
-        box = state.box(self.source)
+        box = state.box(self.pushed)
         face = self.plan.contact.face
         limit = self.cfg.replan_end_angle_rad if face in END_FACES else self.cfg.replan_angle_rad
         if push_angle(box, face, intent.direction) > max(
@@ -259,7 +265,7 @@ class PushingExpert(EdgeGuards, ContactPlanning, ABC):
             return None
         yaw = self._yaw_for(contact_yaw)
         if not self.may_touch_others():
-            others = state.boxes(exclude=(self.source,))
+            others = state.boxes(exclude=(self.pushed,))
             if (
                 self.footprint.clearance(state.ee_xy_m, state.ee_yaw_rad, others)
                 < self.cfg.near_other_share * self.cfg.pad_clearance_m

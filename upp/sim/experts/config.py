@@ -284,6 +284,37 @@ class RepositionConfig(_Checked):
 
 
 @dataclass(frozen=True)
+class FetchConfig(_Checked):
+    """Bringing the target the last centimetres (``GroupingMode.FETCH``): where the source lies
+    beside the target, aligned, and the pair's distance stalls (its pushing face out of reach at
+    the edge, or each press carrying the target along), the target is pushed along its own long
+    axis to the source instead (the grouping predicate asks only for the pair's centres and yaws)."""
+
+    _KEY: ClassVar[str] = "expert.grouping.fetch"
+    _MAY_BE_ZERO: ClassVar[frozenset[str]] = frozenset({"max_fetches"})
+
+    stall_ticks: int = 80
+    stall_m: float = 0.005
+    """A fetch is considered once the pair's centre distance has not fallen by ``stall_m`` in this
+    many ticks (not before: on the scenes where the source's own push works, nothing changes)."""
+    across_m: float = 0.07
+    """... with the source at most this far from the target's long axis (a gap of about 3.5 cm
+    between their long sides; the target is brought beside it, level with it)."""
+    along_max_m: float = 0.12
+    """... and at most this far along it (the target is not carried further)."""
+    yaw_rad: float = math.radians(10.0)
+    """... and their yaws (mod pi) within this."""
+    done_m: float = 0.008
+    """A fetch ends once the target is this close to the source's side ..."""
+    ticks: int = 150
+    """... or after this many ticks (it found no push that brings the target)."""
+    max_fetches: int = 2
+    """Fetches per episode, at most (0: none)."""
+    sweep_gap_m: float = 0.003
+    """The target's travel must stay this clear of the blocks other than the source."""
+
+
+@dataclass(frozen=True)
 class GroupingConfig(_Checked):
     """The grouping expert (:mod:`upp.sim.experts.grouping`): when it turns, transports, pursues and
     presses the block, and how; its ways in and repositioning pushes are nested."""
@@ -385,6 +416,7 @@ class GroupingConfig(_Checked):
     another block in the next ``sweep_m`` (``sweep_samples`` poses checked from ``sweep_start_m``)."""
     approach: ApproachConfig = field(default_factory=ApproachConfig)
     reposition: RepositionConfig = field(default_factory=RepositionConfig)
+    fetch: FetchConfig = field(default_factory=FetchConfig)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -525,3 +557,4 @@ class GroupingMode(StrEnum):
     PURSUE = "pursue"  # the block is on its way in: follow it
     REPOSITION = "reposition"  # a push that frees a block stuck at the edge
     TRANSPORT = "transport"  # along a planned route to the staging point
+    FETCH = "fetch"  # the target pushed the last centimetres to the source

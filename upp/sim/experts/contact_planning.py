@@ -104,8 +104,8 @@ class ContactPlanning:
         the offset the intent asks for, or (``spread``) anywhere along the face, for when that
         part of the face is pressed against a neighbour or out of reach."""
         c = self.cfg.contact
-        box = state.box(self.source)
-        others = state.boxes(exclude=(self.source,))
+        box = state.box(self.pushed)
+        others = state.boxes(exclude=(self.pushed,))
         cands: list[tuple[float, Contact]] = []
         for face in range(4):
             angle = push_angle(box, face, intent.direction)
@@ -181,7 +181,7 @@ class ContactPlanning:
         """Sample a contact by weight and plan the way there; ``keep_offset`` keeps the contact's
         shift from the intent's offset while pushing (a spot chosen because it is reachable)."""
         assert self.tracker is not None
-        box = state.box(self.source)
+        box = state.box(self.pushed)
         all_boxes = state.boxes()
         while cands:
             w = np.array([c[0] for c in cands])

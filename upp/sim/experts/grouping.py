@@ -54,8 +54,9 @@ import numpy as np
 
 from upp.sim.experts.approach import APPROACHES, Approach, WayIns
 from upp.sim.experts.base import PushingExpert
-from upp.sim.experts.config import GroupingMode, PushIntent
+from upp.sim.experts.config import GroupingMode, Phase, PushIntent
 from upp.sim.experts.contact import END_FACES, Contact, ee_pose_at, face_normal
+from upp.sim.experts.fetch import Fetch, fetch_push
 from upp.sim.experts.planner import path_length
 from upp.sim.experts.reposition import Reposition, detour_yaw, plan_reposition, pushing_face
 from upp.sim.experts.state import PlanarState
@@ -67,7 +68,8 @@ class _Tick:
     """What one tick of :meth:`GroupingExpert.intent` sees: the target and source blocks, the
     chosen approach's slot ``goal`` (2,) and the unit direction ``way_out`` (2,) of its way in, its
     ``staging`` point (2,), the yaw error ``turn`` (rad) and, once the block is found on its way
-    in, its distances ``out`` from the slot and ``lateral`` across the line (m)."""
+    in, its distances ``out`` from the slot and ``lateral`` across the line (m); ``fetch``, the
+    target's push while it is fetched."""
 
     tgt: Box
     src: Box
@@ -77,6 +79,7 @@ class _Tick:
     turn: float
     out: float = 0.0
     lateral: float = 0.0
+    fetch: Fetch | None = None
 
 
 class GroupingExpert(PushingExpert):
@@ -131,6 +134,14 @@ class GroupingExpert(PushingExpert):
         self.detour: float | None = None  # the yaw the block is held at on a detour
         self.detours, self.detour_ticks = 0, 0
         self.side_stepping = False
+        self._pushed = self.source  # the target while fetching it (``GroupingMode.FETCH``)
+        self.fetches, self.fetch_ticks = 0, 0
+        self.best_pair_m, self.pair_stall = math.inf, 0  # the pair's closest distance, ticks since
+
+    @property
+    def pushed(self) -> int:
+        """The source, or the target while it is fetched (``GroupingMode.FETCH``)."""
+        return self._pushed
 
     def _reconsider(self, state: PlanarState, force: bool = False) -> None:
         """When the chosen approach has become crowded (the target or a neighbour moved), take
@@ -154,14 +165,18 @@ class GroupingExpert(PushingExpert):
         """The push of this tick's mode: :meth:`_next_mode` picks the mode (the most important
         error first), then that mode's handler says how the block should move."""
         tick = self._observe(state)
+        self._watch_pair(tick)
         handlers: dict[GroupingMode, Callable[[PlanarState, _Tick], PushIntent]] = {
+            GroupingMode.FETCH: self._on_fetch,
             GroupingMode.TURN: self._on_turn,
             GroupingMode.PRESS: self._on_press,
             GroupingMode.PURSUE: self._on_pursue,
             GroupingMode.REPOSITION: self._on_reposition,
             GroupingMode.TRANSPORT: self._on_transport,
         }
-        return handlers[self._next_mode(state, tick)](state, tick)
+        mode = self._next_mode(state, tick)
+        self._hand_over(state, self.task.target_index if mode == GroupingMode.FETCH else self.source)
+        return handlers[mode](state, tick)
 
     def _observe(self, state: PlanarState) -> _Tick:
         """The blocks, the chosen approach's slot and staging point, and the yaw error this tick
@@ -181,6 +196,9 @@ class GroupingExpert(PushingExpert):
         (``REPOSITION``); else ``TRANSPORT``. ``self.mode`` still holds the last tick's mode (the
         handlers set it)."""
         g = self.cfg.grouping
+        tick.fetch = self._fetch(state, tick)
+        if tick.fetch is not None:
+            return GroupingMode.FETCH
         turn = abs(tick.turn)
         if turn > g.turn_enter_rad or (self.mode == GroupingMode.TURN and turn > g.turn_leave_rad):
             return GroupingMode.TURN
@@ -195,6 +213,66 @@ class GroupingExpert(PushingExpert):
             close = tick.out < g.press_out_m and abs(tick.lateral) < g.press_along_m
             return GroupingMode.PRESS if close else GroupingMode.PURSUE
         return GroupingMode.REPOSITION if self.mode == GroupingMode.REPOSITION else GroupingMode.TRANSPORT
+
+    def _watch_pair(self, tick: _Tick) -> None:
+        """Count the ticks since the pair's centre distance last fell by ``fetch.stall_m``."""
+        pair_m = float(np.linalg.norm(tick.src.center - tick.tgt.center))
+        if pair_m < self.best_pair_m - self.cfg.grouping.fetch.stall_m:
+            self.best_pair_m, self.pair_stall = pair_m, 0
+        else:
+            self.pair_stall += 1
+
+    def _fetch(self, state: PlanarState, tick: _Tick) -> Fetch | None:
+        """The fetch of the target to go on with (or, the pair's distance stalled, to start; see
+        :mod:`upp.sim.experts.fetch`), None when there is none: the pair does not qualify, the
+        fetch has lasted ``fetch.ticks``, or ``fetch.max_fetches`` were made."""
+        f = self.cfg.grouping.fetch
+        fetching = self.mode == GroupingMode.FETCH
+        if fetching and self.fetch_ticks >= f.ticks:
+            self.stats.count("fetch_timeout")
+            return None
+        if not fetching and (self.pair_stall < f.stall_ticks or self.fetches >= f.max_fetches):
+            return None
+        assert self.task is not None and self.task.target_index is not None
+        target = self.task.target_index
+        others = state.boxes(exclude=(target,))  # (the source included: the pads must clear it)
+        rest = state.boxes(exclude=(target, self.source))
+
+        def reachable(box: Box, face: int) -> bool:
+            return self._face_reachable(box, face, others)
+
+        def sweep_clear(box: Box) -> bool:
+            gap = f.sweep_gap_m
+            return self.workspace.contains(box.center) and all(box_gap(box, o) > gap for o in rest)
+
+        # (once under way, only the pair's geometry is checked: the pusher itself stands at the end)
+        checks = (None, None) if fetching else (reachable, sweep_clear)
+        push = fetch_push(tick.tgt, tick.src, self.cfg.grouping.approach.gap_m, f, *checks)
+        if push is not None and not fetching:
+            self.stats.count("fetch")
+            self.fetches, self.fetch_ticks = self.fetches + 1, 0
+        return push
+
+    def _hand_over(self, state: PlanarState, block: int) -> None:
+        """Let the push machine push ``block`` from now on (the target while fetching it, else the
+        source): a push under way backs off, a planned contact is dropped."""
+        if block == self._pushed:
+            return
+        if self.phase == Phase.PUSH:
+            self._start_retreat(state, "handed_over")
+        self.plan, self.recovery_from, self.recover_next = None, None, False
+        self._pushed = block
+        self.best_pair_m, self.pair_stall = math.inf, 0
+
+    def _on_fetch(self, state: PlanarState, tick: _Tick) -> PushIntent:
+        """``FETCH``: push the target end-on along its long axis until level with the source."""
+        push = tick.fetch
+        assert push is not None  # (``_next_mode`` picked the mode on it)
+        self.mode, self.route = GroupingMode.FETCH, None
+        self.fetch_ticks += 1
+        g = self.cfg.grouping
+        progress = push.distance_m + g.turn_progress_m_per_rad * abs(push.turn_rad)
+        return PushIntent(push.direction, g.press_speed_m_s, progress, push.turn_rad)
 
     def _on_turn(self, state: PlanarState, tick: _Tick) -> PushIntent:
         """``TURN``: push a long side with a lever arm, the block sliding sideways. Entering the

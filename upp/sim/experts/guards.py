@@ -28,7 +28,7 @@ class EdgeGuards:
         :meth:`_plan_recovery`."""
         if self.recovery_from is None:
             return None
-        p = state.object_poses[self.source, :2]
+        p = state.object_poses[self.pushed, :2]
         moved = float(np.linalg.norm(p - self.recovery_from))
         if moved > self.cfg.recovery_push_m or self.recovery_dir is None:
             self.recovery_from = None
@@ -82,7 +82,7 @@ class EdgeGuards:
 
         for i in range(state.n_objects):
             xy, start = state.object_poses[i, :2], self._push_start_xy[i]
-            if i == self.source or float(np.linalg.norm(xy - start)) <= g.shove_m:
+            if i == self.pushed or float(np.linalg.norm(xy - start)) <= g.shove_m:
                 continue
             if edge_m(xy) < g.shove_edge_m and edge_m(xy) < edge_m(start) - 0.5 * g.shove_m:
                 return True
@@ -94,13 +94,13 @@ class EdgeGuards:
         reachable face moves it most along the intent (towards the workspace centre when it is
         near the edge), then try again."""
         g = self.cfg.edge_guard
-        box = state.box(self.source)
+        box = state.box(self.pushed)
         inward = self.workspace.center - box.center
         inward = unit(inward) if np.linalg.norm(inward) > 1e-3 else intent.direction
         near_edge = not self.workspace.shrunk(g.edge_band_m).contains(box.center)
         preferred = inward if near_edge else intent.direction
         region = self.workspace.shrunk(g.recovery_inset_m)
-        others = state.boxes(exclude=(self.source,))
+        others = state.boxes(exclude=(self.pushed,))
         cands: list[tuple[float, Contact]] = []
         for face in range(4):
             push = -face_normal(box, face)

@@ -353,6 +353,11 @@ class GroupingConfig(_Checked):
     """A block being turned whose sideways slide would bring its centre within the approach's
     ``edge_margin_m`` of the workspace edge in this much more travel is turned from its other long
     side instead: turned on towards the edge, it would leave the EE no face to bring it back."""
+    turn_again_m: float = 0.03
+    """No turn begins within this of where one already began: the push that followed it (a
+    transport steering round a neighbour, a pursuit) turned the block back, the turn slid it
+    back, and the two took turns without progress; the yaw is then corrected on the way, and a
+    turn is allowed again once the block has moved on."""
     turn_flips_max: int = 3
     """Switches of one turn to the other side, at most (where the other side proves unreachable, the
     turn is switched back): no endless flipping."""

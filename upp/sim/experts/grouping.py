@@ -134,6 +134,7 @@ class GroupingExpert(PushingExpert):
         self.detour: float | None = None  # the yaw the block is held at on a detour
         self.detours, self.detour_ticks = 0, 0
         self.side_stepping = False
+        self.turn_starts: list[np.ndarray] = []  # block centres (2,) where turns began
         self._pushed = self.source  # the target while fetching it (``GroupingMode.FETCH``)
         self.fetches, self.fetch_ticks = 0, 0
         self.best_pair_m, self.pair_stall = math.inf, 0  # the pair's closest distance, ticks since
@@ -199,10 +200,11 @@ class GroupingExpert(PushingExpert):
         tick.fetch = self._fetch(state, tick)
         if tick.fetch is not None:
             return GroupingMode.FETCH
-        turn = abs(tick.turn)
-        if turn > g.turn_enter_rad or (self.mode == GroupingMode.TURN and turn > g.turn_leave_rad):
+        turn, src = abs(tick.turn), tick.src
+        if self.mode == GroupingMode.TURN and turn > g.turn_leave_rad:
             return GroupingMode.TURN
-        src = tick.src
+        if turn > g.turn_enter_rad and not self._turned_here(src):
+            return GroupingMode.TURN
         ready, tick.out, tick.lateral = (
             self._on_way_in(state, src) if self.detour is None else (False, 0.0, 0.0)
         )
@@ -213,6 +215,12 @@ class GroupingExpert(PushingExpert):
             close = tick.out < g.press_out_m and abs(tick.lateral) < g.press_along_m
             return GroupingMode.PRESS if close else GroupingMode.PURSUE
         return GroupingMode.REPOSITION if self.mode == GroupingMode.REPOSITION else GroupingMode.TRANSPORT
+
+    def _turned_here(self, src: Box) -> bool:
+        """Whether a turn already began within ``turn_again_m`` of the block's centre: the turn and
+        the push after it are undoing each other there (see ``GroupingConfig.turn_again_m``)."""
+        again_m = self.cfg.grouping.turn_again_m
+        return any(float(np.linalg.norm(src.center - p)) < again_m for p in self.turn_starts)
 
     def _watch_pair(self, tick: _Tick) -> None:
         """Count the ticks since the pair's centre distance last fell by ``fetch.stall_m``."""
@@ -282,6 +290,7 @@ class GroupingExpert(PushingExpert):
         if self.mode != GroupingMode.TURN:
             self.mode, self.turn_flips = GroupingMode.TURN, 0
             self.turn_sign = self._turn_sign(state, src, tick.staging)
+            self.turn_starts.append(src.center)
         elif self.turn_flips < g.turn_flips_max and self._turn_runs_off(src):
             self.stats.count("turn_flipped")
             self.turn_sign, self.turn_flips = -self.turn_sign, self.turn_flips + 1

@@ -321,7 +321,7 @@ class GroupingConfig(_Checked):
 
     _KEY: ClassVar[str] = "expert.grouping"
     _MAY_BE_ZERO: ClassVar[frozenset[str]] = frozenset(
-        {"slot_shift_m", "near_side_probability", "turn_flips_max"}
+        {"slot_shift_m", "near_side_probability", "turn_flips_max", "max_swaps"}
     )
     _AT_MOST_ONE: ClassVar[frozenset[str]] = frozenset({"near_side_probability", "axis_min_cos"})
 
@@ -419,6 +419,13 @@ class GroupingConfig(_Checked):
     sweep_gap_m: float = 0.003
     """In transport the block is not pushed along an axis that brings it within ``sweep_gap_m`` of
     another block in the next ``sweep_m`` (``sweep_samples`` poses checked from ``sweep_start_m``)."""
+    swap_stall_ticks: int = 150
+    max_swaps: int = 1
+    """Once the pair's centre distance has not fallen by ``fetch.stall_m`` in this many ticks (and
+    no fetch finished it), the blocks change roles: the target is brought to the source, by the
+    same modes (the predicate asks only for the pair's centres and yaws). A source wedged at the
+    edge or against a neighbour, whose every push fails, often leaves a target that is free to
+    move. At most ``max_swaps`` times per episode (0: never)."""
     approach: ApproachConfig = field(default_factory=ApproachConfig)
     reposition: RepositionConfig = field(default_factory=RepositionConfig)
     fetch: FetchConfig = field(default_factory=FetchConfig)

@@ -90,16 +90,27 @@ class GroupingExpert(PushingExpert):
 
     def on_reset(self, state: PlanarState) -> None:
         assert self.task is not None and self.task.target_index is not None
-        tgt, src = state.box(self.task.target_index), state.box(self.source)
+        # The block brought (the mover) and the one it is brought to (the anchor): the source and
+        # the target, until a stalled episode swaps them (``GroupingConfig.swap_stall_ticks``).
+        self.mover, self.anchor = self.source, self.task.target_index
+        g = self.cfg.grouping
+        self.shift_m = float(self.rng.uniform(-g.slot_shift_m, g.slot_shift_m))
+        self._pushed = self.mover  # the anchor while fetching it (``GroupingMode.FETCH``)
+        self.fetches, self.fetch_ticks, self.swaps = 0, 0, 0
+        self.best_pair_m, self.pair_stall = math.inf, 0  # the pair's closest distance, ticks since
+        self._start_leg(state)
+
+    def _start_leg(self, state: PlanarState) -> None:
+        """Choose the mover's way in to its slot beside the anchor, the modes' state afresh."""
+        tgt, src = state.box(self.anchor), state.box(self.mover)
         near_side = 1.0 if float((src.center - tgt.center) @ tgt.axes[1]) >= 0 else -1.0
         g = self.cfg.grouping
-        shift_m = float(self.rng.uniform(-g.slot_shift_m, g.slot_shift_m))
         self.ways = WayIns(
             self.workspace,
             self.footprint,
-            self.source,
-            self.task.target_index,
-            shift_m,
+            self.mover,
+            self.anchor,
+            self.shift_m,
             self.rng,
             g.approach,
             self.cfg.route,
@@ -135,13 +146,10 @@ class GroupingExpert(PushingExpert):
         self.detours, self.detour_ticks = 0, 0
         self.side_stepping = False
         self.turn_starts: list[np.ndarray] = []  # block centres (2,) where turns began
-        self._pushed = self.source  # the target while fetching it (``GroupingMode.FETCH``)
-        self.fetches, self.fetch_ticks = 0, 0
-        self.best_pair_m, self.pair_stall = math.inf, 0  # the pair's closest distance, ticks since
 
     @property
     def pushed(self) -> int:
-        """The source, or the target while it is fetched (``GroupingMode.FETCH``)."""
+        """The mover, or the anchor while it is fetched (``GroupingMode.FETCH``)."""
         return self._pushed
 
     def _reconsider(self, state: PlanarState, force: bool = False) -> None:
@@ -165,6 +173,8 @@ class GroupingExpert(PushingExpert):
     def intent(self, state: PlanarState) -> PushIntent:
         """The push of this tick's mode: :meth:`_next_mode` picks the mode (the most important
         error first), then that mode's handler says how the block should move."""
+        if self._swap_due():
+            self._swap(state)
         tick = self._observe(state)
         self._watch_pair(tick)
         handlers: dict[GroupingMode, Callable[[PlanarState, _Tick], PushIntent]] = {
@@ -176,14 +186,13 @@ class GroupingExpert(PushingExpert):
             GroupingMode.TRANSPORT: self._on_transport,
         }
         mode = self._next_mode(state, tick)
-        self._hand_over(state, self.task.target_index if mode == GroupingMode.FETCH else self.source)
+        self._hand_over(state, self.anchor if mode == GroupingMode.FETCH else self.mover)
         return handlers[mode](state, tick)
 
     def _observe(self, state: PlanarState) -> _Tick:
         """The blocks, the chosen approach's slot and staging point, and the yaw error this tick
         (on a detour, the error from the detour's yaw; counts the detour's ticks)."""
-        assert self.task is not None and self.task.target_index is not None
-        tgt, src = state.box(self.task.target_index), state.box(self.source)
+        tgt, src = state.box(self.anchor), state.box(self.mover)
         goal, way_out = self.ways.slot(state, self.approach)
         staging = goal + way_out * self.ways.staging_m(self.approach)
         turn = angle_diff_mod_pi(self._reference_yaw(src, tgt.theta), src.theta)
@@ -241,10 +250,8 @@ class GroupingExpert(PushingExpert):
             return None
         if not fetching and (self.pair_stall < f.stall_ticks or self.fetches >= f.max_fetches):
             return None
-        assert self.task is not None and self.task.target_index is not None
-        target = self.task.target_index
-        others = state.boxes(exclude=(target,))  # (the source included: the pads must clear it)
-        rest = state.boxes(exclude=(target, self.source))
+        others = state.boxes(exclude=(self.anchor,))  # (the mover included: the pads must clear it)
+        rest = state.boxes(exclude=(self.anchor, self.mover))
 
         def reachable(box: Box, face: int) -> bool:
             return self._face_reachable(box, face, others)
@@ -261,6 +268,22 @@ class GroupingExpert(PushingExpert):
             self.fetches, self.fetch_ticks = self.fetches + 1, 0
         return push
 
+    def _swap_due(self) -> bool:
+        """Whether the pair's distance has stalled for ``swap_stall_ticks`` (and ``max_swaps`` are
+        not used up, and no fetch is under way)."""
+        g = self.cfg.grouping
+        idle = self.mode != GroupingMode.FETCH
+        return idle and self.swaps < g.max_swaps and self.pair_stall >= g.swap_stall_ticks
+
+    def _swap(self, state: PlanarState) -> None:
+        """Bring the anchor to the mover instead (see ``GroupingConfig.swap_stall_ticks``): the two
+        change roles and a new way in is chosen."""
+        self.stats.count("swapped")
+        self.swaps += 1
+        self.mover, self.anchor = self.anchor, self.mover
+        self._hand_over(state, self.mover)
+        self._start_leg(state)
+
     def _hand_over(self, state: PlanarState, block: int) -> None:
         """Let the push machine push ``block`` from now on (the target while fetching it, else the
         source): a push under way backs off, a planned contact is dropped."""
@@ -269,6 +292,7 @@ class GroupingExpert(PushingExpert):
         if self.phase == Phase.PUSH:
             self._start_retreat(state, "handed_over")
         self.plan, self.recovery_from, self.recover_next = None, None, False
+        self.avoid_faces = set()
         self._pushed = block
         self.best_pair_m, self.pair_stall = math.inf, 0
 
@@ -368,9 +392,9 @@ class GroupingExpert(PushingExpert):
         any face (obliquely, the block's corner against the target's side) still brings it in."""
         ready, out, lateral = self.ways.ready(state, src, approach, slack_m)
         if ready and approach.end and out >= self.cfg.grouping.press_out_m:
-            way_out = approach.direction(state.box(self.task.target_index))
+            way_out = approach.direction(state.box(self.anchor))
             trailing = 0 if float(src.axes[0] @ way_out) > 0 else 2  # (face 0's normal: +long axis)
-            ready = self._face_reachable(src, trailing, state.boxes(exclude=(self.source,)))
+            ready = self._face_reachable(src, trailing, state.boxes(exclude=(self.mover,)))
         return ready, out, lateral
 
     def _free_axis_face(
@@ -383,7 +407,7 @@ class GroupingExpert(PushingExpert):
         if self.transport_axis is None:
             return None
         g = self.cfg.grouping
-        others = state.boxes(exclude=(self.source,))
+        others = state.boxes(exclude=(self.mover,))
 
         def reachable(box: Box, face: int) -> bool:
             return self._face_reachable(box, face, others)
@@ -590,7 +614,7 @@ class GroupingExpert(PushingExpert):
     def _transport(self, state: PlanarState, staging: np.ndarray) -> PushIntent:
         """Follow a route (around the other blocks and the target) to the staging point."""
         g = self.cfg.grouping
-        p = state.object_poses[self.source, :2]
+        p = state.object_poses[self.mover, :2]
         if not self.route:
             self.route = self.ways.route(state, staging) or [staging]
         self.route[-1] = staging  # the target may have moved a little
@@ -612,7 +636,7 @@ class GroupingExpert(PushingExpert):
         """Whether the block can travel ``sweep_m`` along ``direction`` (its yaw held) without
         coming within ``sweep_gap_m`` of another block."""
         g = self.cfg.grouping
-        others = state.boxes(exclude=(self.source,))
+        others = state.boxes(exclude=(self.mover,))
         path = [src.center + direction * d for d in np.linspace(g.sweep_start_m, g.sweep_m, g.sweep_samples)]
         return all(box_gap(src.moved(*c, src.theta), o) > g.sweep_gap_m for c in path for o in others)
 
@@ -631,7 +655,7 @@ class GroupingExpert(PushingExpert):
         g = self.cfg.grouping
         toward = 1.0 if float(src.axes[1] @ (aim - src.center)) >= 0 else -1.0
         region = self.workspace.shrunk(g.approach.edge_margin_m)
-        others = state.boxes(exclude=(self.source,))
+        others = state.boxes(exclude=(self.mover,))
         room = np.linspace(g.turn_room_start_m, g.turn_room_m, g.turn_room_samples)
         for sign in (toward, -toward):
             path = [src.center + sign * src.axes[1] * d for d in room]

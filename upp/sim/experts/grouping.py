@@ -28,6 +28,20 @@ one error at a time, most important first:
 4. *press*: on the line and close, push it into the slot, aimed short by the reach of its leading
    corner while still turned; flush contact with the target's side finishes the alignment.
 
+Two rules watch the pair's centre distance, and act only once it has stalled (on the scenes where
+the block's own pushes work they never do): the predicate asks only for the pair's centres and yaws,
+not which block moved, so
+
+5. *fetch*: a block lying beside the target, aligned, but offset along it (its pushing face out of
+   reach at the edge, or each press carrying the target along) gets the *target* pushed to it,
+   end-on along its long axis (:mod:`upp.sim.experts.fetch`);
+6. *swap*: after a longer stall (the block wedged at the edge or against a neighbour, every push
+   failing), the two change roles once: the target is brought to the block by the same modes
+   (the expert's ``mover`` and ``anchor``, the source and the target until then).
+
+A turn does not begin again where one already began (``turn_again_m``): there the push after it
+and the turn were undoing each other, the block sliding to and fro.
+
 The way in (:class:`~upp.sim.experts.approach.Approach`, costed by
 :class:`~upp.sim.experts.approach.WayIns`) is straight in along a side's normal, the block broadside, or, when
 the area out from both sides is crowded or off the workspace, sliding along the target from beyond

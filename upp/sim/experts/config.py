@@ -288,7 +288,9 @@ class FetchConfig(_Checked):
     """Bringing the target the last centimetres (``GroupingMode.FETCH``): where the source lies
     beside the target, aligned, and the pair's distance stalls (its pushing face out of reach at
     the edge, or each press carrying the target along), the target is pushed along its own long
-    axis to the source instead (the grouping predicate asks only for the pair's centres and yaws)."""
+    axis to the source instead (the grouping predicate asks only for the pair's centres and yaws).
+    After a swap of roles (``GroupingConfig.swap_stall_ticks``), "source" and "target" read the
+    other way round."""
 
     _KEY: ClassVar[str] = "expert.grouping.fetch"
     _MAY_BE_ZERO: ClassVar[frozenset[str]] = frozenset({"max_fetches"})

@@ -284,13 +284,46 @@ class RepositionConfig(_Checked):
 
 
 @dataclass(frozen=True)
+class FetchConfig(_Checked):
+    """Bringing the target the last centimetres (``GroupingMode.FETCH``): where the source lies
+    beside the target, aligned, and the pair's distance stalls (its pushing face out of reach at
+    the edge, or each press carrying the target along), the target is pushed along its own long
+    axis to the source instead (the grouping predicate asks only for the pair's centres and yaws).
+    After a swap of roles (``GroupingConfig.swap_stall_ticks``), "source" and "target" read the
+    other way round."""
+
+    _KEY: ClassVar[str] = "expert.grouping.fetch"
+    _MAY_BE_ZERO: ClassVar[frozenset[str]] = frozenset({"max_fetches"})
+
+    stall_ticks: int = 80
+    stall_m: float = 0.005
+    """A fetch is considered once the pair's centre distance has not fallen by ``stall_m`` in this
+    many ticks (not before: on the scenes where the source's own push works, nothing changes)."""
+    across_m: float = 0.07
+    """... with the source at most this far from the target's long axis (a gap of about 3.5 cm
+    between their long sides; the target is brought beside it, level with it)."""
+    along_max_m: float = 0.12
+    """... and at most this far along it (the target is not carried further)."""
+    yaw_rad: float = math.radians(10.0)
+    """... and their yaws (mod pi) within this."""
+    done_m: float = 0.008
+    """A fetch ends once the target is this close to the source's side ..."""
+    ticks: int = 150
+    """... or after this many ticks (it found no push that brings the target)."""
+    max_fetches: int = 2
+    """Fetches per episode, at most (0: none)."""
+    sweep_gap_m: float = 0.003
+    """The target's travel must stay this clear of the blocks other than the source."""
+
+
+@dataclass(frozen=True)
 class GroupingConfig(_Checked):
     """The grouping expert (:mod:`upp.sim.experts.grouping`): when it turns, transports, pursues and
     presses the block, and how; its ways in and repositioning pushes are nested."""
 
     _KEY: ClassVar[str] = "expert.grouping"
     _MAY_BE_ZERO: ClassVar[frozenset[str]] = frozenset(
-        {"slot_shift_m", "near_side_probability", "turn_flips_max"}
+        {"slot_shift_m", "near_side_probability", "turn_flips_max", "max_swaps"}
     )
     _AT_MOST_ONE: ClassVar[frozenset[str]] = frozenset({"near_side_probability", "axis_min_cos"})
 
@@ -322,6 +355,11 @@ class GroupingConfig(_Checked):
     """A block being turned whose sideways slide would bring its centre within the approach's
     ``edge_margin_m`` of the workspace edge in this much more travel is turned from its other long
     side instead: turned on towards the edge, it would leave the EE no face to bring it back."""
+    turn_again_m: float = 0.03
+    """No turn begins within this of where one already began: the push that followed it (a
+    transport steering round a neighbour, a pursuit) turned the block back, the turn slid it
+    back, and the two took turns without progress; the yaw is then corrected on the way, and a
+    turn is allowed again once the block has moved on."""
     turn_flips_max: int = 3
     """Switches of one turn to the other side, at most (where the other side proves unreachable, the
     turn is switched back): no endless flipping."""
@@ -383,8 +421,16 @@ class GroupingConfig(_Checked):
     sweep_gap_m: float = 0.003
     """In transport the block is not pushed along an axis that brings it within ``sweep_gap_m`` of
     another block in the next ``sweep_m`` (``sweep_samples`` poses checked from ``sweep_start_m``)."""
+    swap_stall_ticks: int = 150
+    max_swaps: int = 1
+    """Once the pair's centre distance has not fallen by ``fetch.stall_m`` in this many ticks (and
+    no fetch finished it), the blocks change roles: the target is brought to the source, by the
+    same modes (the predicate asks only for the pair's centres and yaws). A source wedged at the
+    edge or against a neighbour, whose every push fails, often leaves a target that is free to
+    move. At most ``max_swaps`` times per episode (0: never)."""
     approach: ApproachConfig = field(default_factory=ApproachConfig)
     reposition: RepositionConfig = field(default_factory=RepositionConfig)
+    fetch: FetchConfig = field(default_factory=FetchConfig)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -525,3 +571,4 @@ class GroupingMode(StrEnum):
     PURSUE = "pursue"  # the block is on its way in: follow it
     REPOSITION = "reposition"  # a push that frees a block stuck at the edge
     TRANSPORT = "transport"  # along a planned route to the staging point
+    FETCH = "fetch"  # the target pushed the last centimetres to the source

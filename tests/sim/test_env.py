@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -283,3 +286,12 @@ def test_shadows_and_antialiasing_are_options(env: PushEnv):
             other.close()
         changed = (np.abs(img - plain).sum(axis=2) > 30).mean()
         assert 0.001 < changed < 0.2, (render, changed)  # shadows / smoothed edges, same scene
+
+
+def test_a_process_that_rendered_can_still_load_a_policy():
+    """torchvision's compiled ops segfault when first loaded after a Mesa EGL context: the renderer
+    loads them first (upp.sim.render.load_torchvision_ops_first)."""
+    code = "from upp.sim.env import PushEnv\nPushEnv().reset(seed=0)\nimport torchvision.ops\nprint('ok')\n"
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env)
+    assert res.returncode == 0 and res.stdout.strip() == "ok", (res.returncode, res.stderr[-2000:])

@@ -37,7 +37,7 @@ from upp.sim.env import PushEnv
 from upp.sim.geometry import wrap_angle
 from upp.sim.predicates import ObjectState
 from upp.sim.prompts import resolve_prompt
-from upp.sim.scene import FINGER_GEOMS, GRIPPER_BODY, SceneHandles, _fmt, object_name, scene_xml
+from upp.sim.scene import FINGER_GEOMS, GRIPPER_BODY, SceneHandles, fmt, object_name, scene_xml
 from upp.sim.spec import SceneSpec, TaskSpec
 from upp.validate import as_float_tuple, check_positive
 
@@ -131,32 +131,32 @@ def _jaw_xml(root: ET.Element, env: EnvConfig, clean: CleanConfig, n_objects: in
             "joint",
             name=joint,
             type="slide",
-            axis=_fmt([0, sign, 0]),
-            range=_fmt([0.0, clean.stroke_m / 2]),
-            damping=_fmt(clean.jaw_damping),
+            axis=fmt([0, sign, 0]),
+            range=fmt([0.0, clean.stroke_m / 2]),
+            damping=fmt(clean.jaw_damping),
         )
         ET.SubElement(
             fb,
             "geom",
             name=finger,
             type="box",
-            size=_fmt(fh),
-            pos=_fmt([0, sign * (pt + fh[1]), fh[2]]),
-            friction=_fmt([g.friction, 0.005, 0.0001]),
-            rgba=_fmt(g.rgba),
-            mass=_fmt(0.1 * g.mass_kg),
+            size=fmt(fh),
+            pos=fmt([0, sign * (pt + fh[1]), fh[2]]),
+            friction=fmt([g.friction, 0.005, 0.0001]),
+            rgba=fmt(g.rgba),
+            mass=fmt(0.1 * g.mass_kg),
         )
         ET.SubElement(
             fb,
             "geom",
             name=pad,
             type="box",
-            size=_fmt(pad_h),
-            pos=_fmt([0, sign * pt / 2, pad_h[2]]),
+            size=fmt(pad_h),
+            pos=fmt([0, sign * pt / 2, pad_h[2]]),
             contype="0",
             conaffinity="0",
             rgba="0.1 0.1 0.1 1",
-            mass=_fmt(0.005),
+            mass=fmt(0.005),
         )
     contact = root.find("contact")
     ET.SubElement(contact, "exclude", body1=FINGER_BODIES[0], body2=FINGER_BODIES[1])
@@ -171,8 +171,8 @@ def _jaw_xml(root: ET.Element, env: EnvConfig, clean: CleanConfig, n_objects: in
                 geom1=pad,
                 geom2=object_name(i),
                 condim="4",
-                friction=_fmt([mu, mu, 0.005, 0.0001, 0.0001]),
-                solref=_fmt(clean.pad_solref),
+                friction=fmt([mu, mu, 0.005, 0.0001, 0.0001]),
+                solref=fmt(clean.pad_solref),
             )
     actuator = ET.SubElement(root, "actuator")
     f = clean.grip_force_n
@@ -182,9 +182,9 @@ def _jaw_xml(root: ET.Element, env: EnvConfig, clean: CleanConfig, n_objects: in
             "position",
             name=f"{joint}_act",
             joint=joint,
-            kp=_fmt(clean.jaw_kp),
-            ctrlrange=_fmt([0.0, clean.stroke_m / 2]),
-            forcerange=_fmt([-f, f]),
+            kp=fmt(clean.jaw_kp),
+            ctrlrange=fmt([0.0, clean.stroke_m / 2]),
+            forcerange=fmt([-f, f]),
         )
 
 
@@ -193,7 +193,7 @@ def _container_xml(root: ET.Element, clean: CleanConfig) -> None:
     world = root.find("worldbody")
     (ix, iy), (t, h) = clean.container_inner_m, clean.container_wall_m
     cx, cy = clean.container_xy_m
-    body = ET.SubElement(world, "body", name=CONTAINER, pos=_fmt([cx, cy, 0.0]))
+    body = ET.SubElement(world, "body", name=CONTAINER, pos=fmt([cx, cy, 0.0]))
     rgba = "0.25 0.45 0.75 1"
     parts = {
         "floor": ([ix / 2 + t, iy / 2 + t, t / 2], [0, 0, t / 2]),
@@ -204,7 +204,7 @@ def _container_xml(root: ET.Element, clean: CleanConfig) -> None:
     }
     for name, (size, pos) in parts.items():
         ET.SubElement(
-            body, "geom", name=f"{CONTAINER}_{name}", type="box", size=_fmt(size), pos=_fmt(pos), rgba=rgba
+            body, "geom", name=f"{CONTAINER}_{name}", type="box", size=fmt(size), pos=fmt(pos), rgba=rgba
         )
 
 

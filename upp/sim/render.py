@@ -6,6 +6,9 @@ needs ``libosmesa6``). One ``mujoco.Renderer`` serves both cameras; it is releas
 
 from __future__ import annotations
 
+import contextlib
+import functools
+
 import mujoco
 import numpy as np
 
@@ -16,12 +19,25 @@ BACKGROUND = -1
 """Segmentation value of pixels that show no object."""
 
 
+@functools.cache
+def load_torchvision_ops_first() -> None:
+    """Load torchvision's compiled ops before the first GL context of this process.
+
+    Loaded after a Mesa EGL context exists, they crash the process (SIGSEGV; torchvision 0.29,
+    Mesa llvmpipe: ``PushEnv().reset()`` then ``import torchvision.ops``). A process that renders
+    may load a policy later (takeover collection, the prompt page, deployment, table cleaning),
+    so every renderer loads them first (~2 s once; torch is already loaded by the env)."""
+    with contextlib.suppress(ImportError):  # no torchvision: nothing can load them later either
+        import torchvision.ops  # noqa: F401
+
+
 class SceneRenderer:
     """Renders ``(H, W, 3) uint8`` images, ``(H, W)`` depth and ``(H, W) int16`` object-index masks of a model."""
 
     def __init__(
         self, model: mujoco.MjModel, handles: SceneHandles, width_px: int, height_px: int, cfg: RenderConfig
     ) -> None:
+        load_torchvision_ops_first()
         self._renderer = mujoco.Renderer(model, height=height_px, width=width_px)
         # Scene flags persist across update_scene calls; multisampling is fixed by the model
         # (visual/quality/offsamples, see upp.sim.scene).

@@ -10,6 +10,9 @@
 - ``ticks``: IK as the arm env runs it, seeded with the previous tick's joints under the per-tick
   joint-step limit, along random 10 Hz paths (2 cm and 0.2 rad per tick, the env's limits): time
   per tick and the fraction of held ticks.
+
+Times are wall clock (``time_ms``) and this process's CPU time (``cpu_ms_mean``, less sensitive to
+other jobs on a shared machine; ``loadavg_1min`` says how shared it was).
 - ``tracking``: the arm env's EE lag behind its target while driven at 20 cm/s (mm).
 
     python scripts/bench_arm_ik.py [--step 0.01] [--yaws 0 1.5708 -2.5 3.1416] [--paths 20]
@@ -46,13 +49,14 @@ def grid(base_pos_m: tuple[float, float, float], seed: np.ndarray, step_m: float
     env = EnvConfig()
     pts = grid_points(step_m, env)
     cfg = ik.IKConfig()
-    pos_err, rot_err, iters, times, reached = [], [], [], [], 0
+    pos_err, rot_err, iters, times, cpu, reached = [], [], [], [], [], 0
     for yaw in yaws:
         for x, y in pts:
             target = k.world_to_base([x, y, env.ee_height_m], base_pos_m)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = ik.solve(target, yaw, seed, cfg, max_joint_step_rad=None)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
             iters.append(res.iters)
             if res.ok and res.pos_err_m < POS_OK_M and res.rot_err_rad < ROT_OK_RAD:
                 reached += 1
@@ -70,6 +74,7 @@ def grid(base_pos_m: tuple[float, float, float], seed: np.ndarray, step_m: float
         },
         "iters": {"mean": float(np.mean(iters)), "max": int(np.max(iters))},
         "time_ms": {"mean": 1e3 * float(np.mean(times)), "p95": 1e3 * float(np.percentile(times, 95))},
+        "cpu_ms_mean": 1e3 * float(np.mean(cpu)),
     }
 
 
@@ -79,7 +84,7 @@ def ticks(n_paths: int, length: int, rng: np.random.Generator) -> dict:
     base = k.SIM_BASE_POS_M
     cfg = ik.IKConfig()
     (x0, x1), (y0, y1) = env.workspace_x_m, env.workspace_y_m
-    times, held, iters = [], 0, []
+    times, cpu, held, iters = [], [], 0, []
     for _ in range(n_paths):
         xy = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
         yaw = float(rng.uniform(-math.pi, math.pi))
@@ -93,9 +98,10 @@ def ticks(n_paths: int, length: int, rng: np.random.Generator) -> dict:
                 xy + env.max_step_m * np.array([math.cos(heading), math.sin(heading)]), [x0, y0], [x1, y1]
             )
             yaw += float(rng.uniform(-env.max_yaw_step_rad, env.max_yaw_step_rad))
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = ik.solve(k.world_to_base([*xy, env.ee_height_m], base), yaw, q, cfg)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
             iters.append(res.iters)
             held += not res.ok
             q = res.q
@@ -104,6 +110,7 @@ def ticks(n_paths: int, length: int, rng: np.random.Generator) -> dict:
         "held_fraction": held / len(times),
         "iters_mean": float(np.mean(iters)),
         "time_ms": {"mean": 1e3 * float(np.mean(times)), "p95": 1e3 * float(np.percentile(times, 95))},
+        "cpu_ms_mean": 1e3 * float(np.mean(cpu)),
     }
 
 

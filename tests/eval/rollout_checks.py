@@ -22,3 +22,27 @@ def assert_rollout_logged(
     assert len(videos) == len(ROWS) and all(v.stat().st_size > 0 for v in videos)
     logged = (run_dir / "csv").rglob("metrics.csv")
     assert any(f"{prefix}/grouping/success_rate" in p.read_text() for p in logged)
+
+
+def train_tiny_with_rollouts(callback: str, overrides: list[str], output_dir: Path, max_steps: int) -> dict:
+    """``upp.train.train`` of ``experiment=tiny`` for ``max_steps`` with the rollout callback group
+    ``callback`` (one env, at the end only, one episode per suite row) and ``overrides``."""
+    from tests.hydra_utils import compose_config
+    from upp.train import train
+
+    cfg = compose_config(
+        "train",
+        [
+            "experiment=tiny",
+            "trainer.enable_progress_bar=false",
+            f"trainer.max_steps={max_steps}",
+            "logger=csv",
+            f"callbacks={callback}",
+            f"callbacks.{callback}.n_envs=1",
+            f"callbacks.{callback}.every_n_epochs=0",
+            "rollout_suite.episodes_per_setting=1",
+            *overrides,
+        ],
+        output_dir=output_dir,
+    )
+    return train(cfg)

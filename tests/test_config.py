@@ -39,11 +39,12 @@ GROUP_ROOTS = {
     "guard": "eval",
     "expert": "collect",
     "robot": "deploy",
+    "clean/suite": "clean",
 }
 # Groups that exist only under another group's option (the feature map of data=lerobot).
 NEEDS_OVERRIDES = {"data/features": ["data=lerobot"]}
 # Groups placed at another package than their path in their root's defaults list.
-PACKAGES = {"eval/suite": "suite"}
+PACKAGES = {"eval/suite": "suite", "clean/suite": "suite"}
 # Groups that are not real defaults-list groups of a root (hydra's own run-dir settings).
 NOT_GROUPS = {"hydra"}
 NEEDS_GPU = {("trainer", "gpu"), ("trainer", "ddp")}

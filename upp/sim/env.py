@@ -168,7 +168,8 @@ class PushEnv(gym.Env):
         )
 
     def _build_model(self, scene: SceneSpec) -> tuple[mujoco.MjModel, SceneHandles]:
-        """The episode's model: the scene with the floating gripper (the arm env puts in the arm)."""
+        """The episode's model: the scene with the floating gripper (the arm env puts in the
+        arm, the table-cleaning env its actuated gripper)."""
         return build_model(scene, self.config)
 
     def _init_effector(self) -> None:

@@ -28,6 +28,20 @@ one error at a time, most important first:
 4. *press*: on the line and close, push it into the slot, aimed short by the reach of its leading
    corner while still turned; flush contact with the target's side finishes the alignment.
 
+Two rules watch the pair's centre distance, and act only once it has stalled (on the scenes where
+the block's own pushes work they never do): the predicate asks only for the pair's centres and yaws,
+not which block moved, so
+
+5. *fetch*: a block lying beside the target, aligned, but offset along it (its pushing face out of
+   reach at the edge, or each press carrying the target along) gets the *target* pushed to it,
+   end-on along its long axis (:mod:`upp.sim.experts.fetch`);
+6. *swap*: after a longer stall (the block wedged at the edge or against a neighbour, every push
+   failing), the two change roles once: the target is brought to the block by the same modes
+   (the expert's ``mover`` and ``anchor``, the source and the target until then).
+
+A turn does not begin again where one already began (``turn_again_m``): there the push after it
+and the turn were undoing each other, the block sliding to and fro.
+
 The way in (:class:`~upp.sim.experts.approach.Approach`, costed by
 :class:`~upp.sim.experts.approach.WayIns`) is straight in along a side's normal, the block broadside, or, when
 the area out from both sides is crowded or off the workspace, sliding along the target from beyond
@@ -54,8 +68,9 @@ import numpy as np
 
 from upp.sim.experts.approach import APPROACHES, Approach, WayIns
 from upp.sim.experts.base import PushingExpert
-from upp.sim.experts.config import GroupingMode, PushIntent
+from upp.sim.experts.config import GroupingMode, Phase, PushIntent
 from upp.sim.experts.contact import END_FACES, Contact, ee_pose_at, face_normal
+from upp.sim.experts.fetch import Fetch, fetch_push
 from upp.sim.experts.planner import path_length
 from upp.sim.experts.reposition import Reposition, detour_yaw, plan_reposition, pushing_face
 from upp.sim.experts.state import PlanarState
@@ -67,7 +82,8 @@ class _Tick:
     """What one tick of :meth:`GroupingExpert.intent` sees: the target and source blocks, the
     chosen approach's slot ``goal`` (2,) and the unit direction ``way_out`` (2,) of its way in, its
     ``staging`` point (2,), the yaw error ``turn`` (rad) and, once the block is found on its way
-    in, its distances ``out`` from the slot and ``lateral`` across the line (m)."""
+    in, its distances ``out`` from the slot and ``lateral`` across the line (m); ``fetch``, the
+    target's push while it is fetched."""
 
     tgt: Box
     src: Box
@@ -77,6 +93,7 @@ class _Tick:
     turn: float
     out: float = 0.0
     lateral: float = 0.0
+    fetch: Fetch | None = None
 
 
 class GroupingExpert(PushingExpert):
@@ -87,16 +104,27 @@ class GroupingExpert(PushingExpert):
 
     def on_reset(self, state: PlanarState) -> None:
         assert self.task is not None and self.task.target_index is not None
-        tgt, src = state.box(self.task.target_index), state.box(self.source)
+        # The block brought (the mover) and the one it is brought to (the anchor): the source and
+        # the target, until a stalled episode swaps them (``GroupingConfig.swap_stall_ticks``).
+        self.mover, self.anchor = self.source, self.task.target_index
+        g = self.cfg.grouping
+        self.shift_m = float(self.rng.uniform(-g.slot_shift_m, g.slot_shift_m))
+        self._pushed = self.mover  # the anchor while fetching it (``GroupingMode.FETCH``)
+        self.fetches, self.fetch_ticks, self.swaps = 0, 0, 0
+        self.best_pair_m, self.pair_stall = math.inf, 0  # the pair's closest distance, ticks since
+        self._start_leg(state)
+
+    def _start_leg(self, state: PlanarState) -> None:
+        """Choose the mover's way in to its slot beside the anchor, the modes' state afresh."""
+        tgt, src = state.box(self.anchor), state.box(self.mover)
         near_side = 1.0 if float((src.center - tgt.center) @ tgt.axes[1]) >= 0 else -1.0
         g = self.cfg.grouping
-        shift_m = float(self.rng.uniform(-g.slot_shift_m, g.slot_shift_m))
         self.ways = WayIns(
             self.workspace,
             self.footprint,
-            self.source,
-            self.task.target_index,
-            shift_m,
+            self.mover,
+            self.anchor,
+            self.shift_m,
             self.rng,
             g.approach,
             self.cfg.route,
@@ -131,6 +159,12 @@ class GroupingExpert(PushingExpert):
         self.detour: float | None = None  # the yaw the block is held at on a detour
         self.detours, self.detour_ticks = 0, 0
         self.side_stepping = False
+        self.turn_starts: list[np.ndarray] = []  # block centres (2,) where turns began
+
+    @property
+    def pushed(self) -> int:
+        """The mover, or the anchor while it is fetched (``GroupingMode.FETCH``)."""
+        return self._pushed
 
     def _reconsider(self, state: PlanarState, force: bool = False) -> None:
         """When the chosen approach has become crowded (the target or a neighbour moved), take
@@ -153,21 +187,26 @@ class GroupingExpert(PushingExpert):
     def intent(self, state: PlanarState) -> PushIntent:
         """The push of this tick's mode: :meth:`_next_mode` picks the mode (the most important
         error first), then that mode's handler says how the block should move."""
+        if self._swap_due():
+            self._swap(state)
         tick = self._observe(state)
+        self._watch_pair(tick)
         handlers: dict[GroupingMode, Callable[[PlanarState, _Tick], PushIntent]] = {
+            GroupingMode.FETCH: self._on_fetch,
             GroupingMode.TURN: self._on_turn,
             GroupingMode.PRESS: self._on_press,
             GroupingMode.PURSUE: self._on_pursue,
             GroupingMode.REPOSITION: self._on_reposition,
             GroupingMode.TRANSPORT: self._on_transport,
         }
-        return handlers[self._next_mode(state, tick)](state, tick)
+        mode = self._next_mode(state, tick)
+        self._hand_over(state, self.anchor if mode == GroupingMode.FETCH else self.mover)
+        return handlers[mode](state, tick)
 
     def _observe(self, state: PlanarState) -> _Tick:
         """The blocks, the chosen approach's slot and staging point, and the yaw error this tick
         (on a detour, the error from the detour's yaw; counts the detour's ticks)."""
-        assert self.task is not None and self.task.target_index is not None
-        tgt, src = state.box(self.task.target_index), state.box(self.source)
+        tgt, src = state.box(self.anchor), state.box(self.mover)
         goal, way_out = self.ways.slot(state, self.approach)
         staging = goal + way_out * self.ways.staging_m(self.approach)
         turn = angle_diff_mod_pi(self._reference_yaw(src, tgt.theta), src.theta)
@@ -181,10 +220,14 @@ class GroupingExpert(PushingExpert):
         (``REPOSITION``); else ``TRANSPORT``. ``self.mode`` still holds the last tick's mode (the
         handlers set it)."""
         g = self.cfg.grouping
-        turn = abs(tick.turn)
-        if turn > g.turn_enter_rad or (self.mode == GroupingMode.TURN and turn > g.turn_leave_rad):
+        tick.fetch = self._fetch(state, tick)
+        if tick.fetch is not None:
+            return GroupingMode.FETCH
+        turn, src = abs(tick.turn), tick.src
+        if self.mode == GroupingMode.TURN and turn > g.turn_leave_rad:
             return GroupingMode.TURN
-        src = tick.src
+        if turn > g.turn_enter_rad and not self._turned_here(src):
+            return GroupingMode.TURN
         ready, tick.out, tick.lateral = (
             self._on_way_in(state, src) if self.detour is None else (False, 0.0, 0.0)
         )
@@ -196,6 +239,87 @@ class GroupingExpert(PushingExpert):
             return GroupingMode.PRESS if close else GroupingMode.PURSUE
         return GroupingMode.REPOSITION if self.mode == GroupingMode.REPOSITION else GroupingMode.TRANSPORT
 
+    def _turned_here(self, src: Box) -> bool:
+        """Whether a turn already began within ``turn_again_m`` of the block's centre: the turn and
+        the push after it are undoing each other there (see ``GroupingConfig.turn_again_m``)."""
+        again_m = self.cfg.grouping.turn_again_m
+        return any(float(np.linalg.norm(src.center - p)) < again_m for p in self.turn_starts)
+
+    def _watch_pair(self, tick: _Tick) -> None:
+        """Count the ticks since the pair's centre distance last fell by ``fetch.stall_m``."""
+        pair_m = float(np.linalg.norm(tick.src.center - tick.tgt.center))
+        if pair_m < self.best_pair_m - self.cfg.grouping.fetch.stall_m:
+            self.best_pair_m, self.pair_stall = pair_m, 0
+        else:
+            self.pair_stall += 1
+
+    def _fetch(self, state: PlanarState, tick: _Tick) -> Fetch | None:
+        """The fetch of the target to go on with (or, the pair's distance stalled, to start; see
+        :mod:`upp.sim.experts.fetch`), None when there is none: the pair does not qualify, the
+        fetch has lasted ``fetch.ticks``, or ``fetch.max_fetches`` were made."""
+        f = self.cfg.grouping.fetch
+        fetching = self.mode == GroupingMode.FETCH
+        if fetching and self.fetch_ticks >= f.ticks:
+            self.stats.count("fetch_timeout")
+            return None
+        if not fetching and (self.pair_stall < f.stall_ticks or self.fetches >= f.max_fetches):
+            return None
+        others = state.boxes(exclude=(self.anchor,))  # (the mover included: the pads must clear it)
+        rest = state.boxes(exclude=(self.anchor, self.mover))
+
+        def reachable(box: Box, face: int) -> bool:
+            return self._face_reachable(box, face, others)
+
+        def sweep_clear(box: Box) -> bool:
+            gap = f.sweep_gap_m
+            return self.workspace.contains(box.center) and all(box_gap(box, o) > gap for o in rest)
+
+        # (once under way, only the pair's geometry is checked: the pusher itself stands at the end)
+        checks = (None, None) if fetching else (reachable, sweep_clear)
+        push = fetch_push(tick.tgt, tick.src, self.cfg.grouping.approach.gap_m, f, *checks)
+        if push is not None and not fetching:
+            self.stats.count("fetch")
+            self.fetches, self.fetch_ticks = self.fetches + 1, 0
+        return push
+
+    def _swap_due(self) -> bool:
+        """Whether the pair's distance has stalled for ``swap_stall_ticks`` (and ``max_swaps`` are
+        not used up, and no fetch is under way)."""
+        g = self.cfg.grouping
+        idle = self.mode != GroupingMode.FETCH
+        return idle and self.swaps < g.max_swaps and self.pair_stall >= g.swap_stall_ticks
+
+    def _swap(self, state: PlanarState) -> None:
+        """Bring the anchor to the mover instead (see ``GroupingConfig.swap_stall_ticks``): the two
+        change roles and a new way in is chosen."""
+        self.stats.count("swapped")
+        self.swaps += 1
+        self.mover, self.anchor = self.anchor, self.mover
+        self._hand_over(state, self.mover)
+        self._start_leg(state)
+
+    def _hand_over(self, state: PlanarState, block: int) -> None:
+        """Let the push machine push ``block`` from now on (the target while fetching it, else the
+        source): a push under way backs off, a planned contact is dropped."""
+        if block == self._pushed:
+            return
+        if self.phase == Phase.PUSH:
+            self._start_retreat(state, "handed_over")
+        self.plan, self.recovery_from, self.recover_next = None, None, False
+        self.avoid_faces = set()
+        self._pushed = block
+        self.best_pair_m, self.pair_stall = math.inf, 0
+
+    def _on_fetch(self, state: PlanarState, tick: _Tick) -> PushIntent:
+        """``FETCH``: push the target end-on along its long axis until level with the source."""
+        push = tick.fetch
+        assert push is not None  # (``_next_mode`` picked the mode on it)
+        self.mode, self.route = GroupingMode.FETCH, None
+        self.fetch_ticks += 1
+        g = self.cfg.grouping
+        progress = push.distance_m + g.turn_progress_m_per_rad * abs(push.turn_rad)
+        return PushIntent(push.direction, g.press_speed_m_s, progress, push.turn_rad)
+
     def _on_turn(self, state: PlanarState, tick: _Tick) -> PushIntent:
         """``TURN``: push a long side with a lever arm, the block sliding sideways. Entering the
         mode picks the side (towards the staging point where there is room, :meth:`_turn_sign`);
@@ -204,6 +328,7 @@ class GroupingExpert(PushingExpert):
         if self.mode != GroupingMode.TURN:
             self.mode, self.turn_flips = GroupingMode.TURN, 0
             self.turn_sign = self._turn_sign(state, src, tick.staging)
+            self.turn_starts.append(src.center)
         elif self.turn_flips < g.turn_flips_max and self._turn_runs_off(src):
             self.stats.count("turn_flipped")
             self.turn_sign, self.turn_flips = -self.turn_sign, self.turn_flips + 1
@@ -281,9 +406,9 @@ class GroupingExpert(PushingExpert):
         any face (obliquely, the block's corner against the target's side) still brings it in."""
         ready, out, lateral = self.ways.ready(state, src, approach, slack_m)
         if ready and approach.end and out >= self.cfg.grouping.press_out_m:
-            way_out = approach.direction(state.box(self.task.target_index))
+            way_out = approach.direction(state.box(self.anchor))
             trailing = 0 if float(src.axes[0] @ way_out) > 0 else 2  # (face 0's normal: +long axis)
-            ready = self._face_reachable(src, trailing, state.boxes(exclude=(self.source,)))
+            ready = self._face_reachable(src, trailing, state.boxes(exclude=(self.mover,)))
         return ready, out, lateral
 
     def _free_axis_face(
@@ -296,7 +421,7 @@ class GroupingExpert(PushingExpert):
         if self.transport_axis is None:
             return None
         g = self.cfg.grouping
-        others = state.boxes(exclude=(self.source,))
+        others = state.boxes(exclude=(self.mover,))
 
         def reachable(box: Box, face: int) -> bool:
             return self._face_reachable(box, face, others)
@@ -503,7 +628,7 @@ class GroupingExpert(PushingExpert):
     def _transport(self, state: PlanarState, staging: np.ndarray) -> PushIntent:
         """Follow a route (around the other blocks and the target) to the staging point."""
         g = self.cfg.grouping
-        p = state.object_poses[self.source, :2]
+        p = state.object_poses[self.mover, :2]
         if not self.route:
             self.route = self.ways.route(state, staging) or [staging]
         self.route[-1] = staging  # the target may have moved a little
@@ -525,7 +650,7 @@ class GroupingExpert(PushingExpert):
         """Whether the block can travel ``sweep_m`` along ``direction`` (its yaw held) without
         coming within ``sweep_gap_m`` of another block."""
         g = self.cfg.grouping
-        others = state.boxes(exclude=(self.source,))
+        others = state.boxes(exclude=(self.mover,))
         path = [src.center + direction * d for d in np.linspace(g.sweep_start_m, g.sweep_m, g.sweep_samples)]
         return all(box_gap(src.moved(*c, src.theta), o) > g.sweep_gap_m for c in path for o in others)
 
@@ -544,7 +669,7 @@ class GroupingExpert(PushingExpert):
         g = self.cfg.grouping
         toward = 1.0 if float(src.axes[1] @ (aim - src.center)) >= 0 else -1.0
         region = self.workspace.shrunk(g.approach.edge_margin_m)
-        others = state.boxes(exclude=(self.source,))
+        others = state.boxes(exclude=(self.mover,))
         room = np.linspace(g.turn_room_start_m, g.turn_room_m, g.turn_room_samples)
         for sign in (toward, -toward):
             path = [src.center + sign * src.axes[1] * d for d in room]

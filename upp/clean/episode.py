@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from upp.clean.env import CleanEnv
-from upp.clean.graspability import GraspCandidate, GraspEvaluator, TopGrid
+from upp.clean.graspability import GraspCandidate, GraspEvaluator, JawGeometry, TopGrid
 from upp.clean.overlay import cleaning_frame, jaw_line_px
 from upp.clean.plan import Plan, PlanError
 from upp.clean.planners import Planner, PlannerInput, grasp_only
@@ -103,7 +103,9 @@ class CleaningEpisode:
             raise ValueError("Group needs a pushing policy: pass a Pusher, or run the grasp_only baseline")
         self.env, self.planner, self.pusher, self.config = env, planner, pusher, config
         self.grid = config.grid
-        self.evaluator = GraspEvaluator(self.grid)
+        # The evaluation's jaw is the rig's: its stroke and fingertip height come from the env's config.
+        jaw = JawGeometry(stroke_m=env.clean.stroke_m, tip_level_m=env.clean.grasp_tip_z_m)
+        self.evaluator = GraspEvaluator(self.grid, jaw=jaw)
         self.sampler = sampler or CleaningSampler(env.config)
 
     # -------------------------------------------------------------------------------- pieces

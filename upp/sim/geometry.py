@@ -233,12 +233,23 @@ def boxes_from_arrays(poses: np.ndarray, half_extents: np.ndarray) -> list[Box]:
 
 
 def min_clearance(points_w: np.ndarray, boxes: list[Box]) -> np.ndarray:
-    """Smallest signed distance from each point (..., 2) to any of ``boxes`` (inf when empty)."""
+    """Smallest signed distance from each point (..., 2) to any of ``boxes`` (inf when empty).
+
+    All boxes at once (the planners call this ~10^4 times per re-plan, and a loop over
+    ``Box.signed_distance`` spent most of its time in per-box overhead); the same distance as
+    ``Box.signed_distance``, to the last bits of the rotation.
+    """
     points_w = np.asarray(points_w, dtype=np.float64)
-    out = np.full(points_w.shape[:-1], np.inf)
-    for b in boxes:
-        out = np.minimum(out, b.signed_distance(points_w))
-    return out
+    if not boxes:
+        return np.full(points_w.shape[:-1], np.inf)
+    p = np.array([(b.x, b.y, b.theta, b.half_length_m, b.half_width_m) for b in boxes])
+    c, s = np.cos(p[:, 2]), np.sin(p[:, 2])
+    d = points_w[..., None, :] - p[:, :2]  # (..., B, 2)
+    qx = np.abs(d[..., 0] * c + d[..., 1] * s) - p[:, 3]
+    qy = np.abs(d[..., 1] * c - d[..., 0] * s) - p[:, 4]
+    ox, oy = np.maximum(qx, 0.0), np.maximum(qy, 0.0)
+    dist = np.sqrt(ox * ox + oy * oy) + np.minimum(np.maximum(qx, qy), 0.0)
+    return dist.min(axis=-1)
 
 
 def segment_points(a: np.ndarray, b: np.ndarray, spacing_m: float = 0.004) -> np.ndarray:

@@ -12,6 +12,7 @@ from upp.sim.geometry import (
     angle_diff_mod_pi,
     box_gap,
     boxes_overlap,
+    min_clearance,
     ray_box_exit,
     segment_clear,
     unit,
@@ -66,3 +67,18 @@ def test_bad_inputs_raise():
         Box(0, 0, 0, -0.1, 0.01)
     with pytest.raises(ValueError, match="zero vector"):
         unit(np.zeros(2))
+
+
+def test_min_clearance_is_the_nearest_box_signed_distance():
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        boxes = [
+            Box(*rng.uniform(-0.3, 0.3, 2), rng.uniform(-4, 4), *rng.uniform(0.01, 0.07, 2))
+            for _ in range(int(rng.integers(1, 6)))
+        ]
+        pts = rng.uniform(-0.4, 0.4, (int(rng.integers(1, 30)), 2))
+        oracle = np.min([b.signed_distance(pts) for b in boxes], axis=0)
+        np.testing.assert_allclose(min_clearance(pts, boxes), oracle, rtol=1e-12, atol=1e-15)
+    one = min_clearance(np.array([0.0, 0.0]), [Box(0.1, 0.0, 0.0, 0.05, 0.02)])
+    assert one.shape == () and one == pytest.approx(0.05)
+    assert np.isinf(min_clearance(np.zeros((3, 2)), [])).all()

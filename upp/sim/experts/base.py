@@ -160,9 +160,12 @@ class PushingExpert(EdgeGuards, ContactPlanning, ABC):
             Phase.RETREAT: lambda: self._retreat(state),
         }
         for _ in range(3):  # a phase may hand over to another within the tick
-            out = handlers[self.phase]()
+            phase = self.phase
+            out = handlers[phase]()
             if out is not None:
                 return out
+            if self.phase is phase:  # no handover: nothing feasible now (the state is the same)
+                break
         # Nothing feasible this tick: hold still and try again next tick.
         assert self.tracker is not None
         return self.tracker.xy, self.tracker.yaw, self.cfg.max_speed_m_s

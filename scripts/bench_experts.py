@@ -7,7 +7,7 @@ writing) on a small run, and the disk size and time of the paper-size dataset ex
 
     python scripts/bench_experts.py                      # 200 scenes per skill, 2 workers
     python scripts/bench_experts.py --scenes 20 --collect-episodes 3
-    python scripts/bench_experts.py --scenes 100 --seed-offset 10000 --collect-episodes 0   # held out
+    python scripts/bench_experts.py --seed-offset 50000 --collect-episodes 0   # held out (no rule tuned on them)
     python scripts/bench_experts.py --collect-episodes 0 --per-seed before.jsonl   # per-episode record
 
 ``--per-seed FILE`` writes one JSON line per episode (task, seed, success, failure, length,

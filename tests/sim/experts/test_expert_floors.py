@@ -18,7 +18,7 @@ HELD_OUT_SEED_OFFSET = 10_000  # as scripts/bench_experts.py: seeds no rule was 
 SCENES = 40
 FLOORS = {  # (training seeds 0-39, held-out seeds 10,000-10,039)
     "displacement": (0.90, 0.85),
-    "grouping": (0.85, 0.72),
+    "grouping": (0.875, 0.875),
     "singulation": (0.90, 0.85),
 }
 

@@ -11,11 +11,11 @@ from upp.gui.app import session_config
 from upp.gui.episode import RunSettings
 
 
-def test_the_default_page_is_cpu_x3_on_a_grouping_scene(tmp_path: Path):
+def test_the_default_page_is_the_best_shipped_policy_on_a_grouping_scene(tmp_path: Path):
     cfg = compose_config("gui", output_dir=tmp_path)
     s = session_config(cfg)
     assert (s.policy, s.preset, s.seed, s.task, s.display_height_px) == (
-        "cpu_x3",
+        "cpu_x3_36k",
         "table1/grouping",
         0,
         "grouping",

@@ -114,3 +114,26 @@ def test_grouping_end_approach_is_crowded_where_the_ee_cannot_stand_behind_the_b
     # Moved 6 cm towards -x, its +x end leaves room behind the block.
     near = _grouping_state([[0.24, 0.0, 0.0], [0.24, -0.15, 0.0]])
     assert not expert.ways.crowded(near, Approach(1.0, 1.0))
+
+
+def test_a_tick_with_no_feasible_contact_plans_once_and_holds(monkeypatch):
+    # Nothing feasible (every planner says no): the expert holds still, and tries each planner
+    # once per tick; the phase loop hands over between phases, it does not retry one on the same state.
+    state = _grouping_state([[0.30, 0.0, 0.0], [0.30, -0.15, 0.4]])
+    expert = make_expert("grouping", CFG, rng=np.random.default_rng(0))
+    expert.reset(state, TaskSpec("grouping", 1, target_index=0))
+    calls = {"contact": 0, "recovery": 0}
+
+    def no_contact(*args, **kwargs):
+        calls["contact"] += 1
+
+    def no_recovery(*args, **kwargs):
+        calls["recovery"] += 1
+
+    monkeypatch.setattr(expert, "_plan_contact", no_contact)
+    monkeypatch.setattr(expert, "_plan_recovery", no_recovery)
+    before = expert.tracker.xy.copy()
+    action = expert.act(state)
+    np.testing.assert_allclose(action[:2], before)
+    assert expert.stats.plan_failures == 1
+    assert calls["contact"] <= 3 and calls["recovery"] <= 2  # one approach: intent, alternative, unguarded

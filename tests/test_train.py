@@ -214,3 +214,35 @@ def test_a_nan_val_loss_stops_the_run_before_it_can_be_best(tmp_path: Path, monk
         _run(tmp_path, "run", ["trainer.max_steps=8"])
     ckpts = tmp_path / "run" / "checkpoints"
     assert not ckpts.exists() or not list(ckpts.iterdir())
+
+
+def test_init_weights_starts_from_a_trained_policy(tmp_path: Path):
+    """Fine-tuning: the run's first weights (and EMA) are the source's EMA weights, normalization
+    included; training then moves them; another architecture is refused by name."""
+    from upp.train import build_module, load_init_weights
+
+    source, _ = _run(tmp_path, "source", ["trainer.max_steps=4"])
+    ckpt = source["last_checkpoint"]
+    trained, _ = load_policy(ckpt)
+    cfg = compose_config("train", [*TINY, "logger=csv", "data.train_size=32"], output_dir=tmp_path / "ft")
+    module = build_module(cfg)
+    fresh = {k: v.clone() for k, v in module.policy.state_dict().items()}
+    load_init_weights(module, ckpt)
+    for k, v in trained.state_dict().items():
+        torch.testing.assert_close(module.policy.state_dict()[k], v, rtol=0, atol=0)
+        torch.testing.assert_close(module.ema.module.state_dict()[k], v, rtol=0, atol=0)
+    assert any(not torch.equal(fresh[k], v) for k, v in trained.state_dict().items())
+
+    tuned, _ = _run(tmp_path, "tuned", ["trainer.max_steps=2", f"init_weights={ckpt}"])
+    assert tuned["global_step"] == 2  # optimizer and step start afresh
+    after = {k.removeprefix("policy."): v for k, v in _weights(Path(tuned["last_checkpoint"])).items()}
+    moved = [
+        k for k, v in trained.state_dict().items() if v.is_floating_point() and not torch.equal(after[k], v)
+    ]
+    assert moved, "fine-tuning did not change the weights"
+
+    wider = compose_config(
+        "train", [*TINY, "data.train_size=32", "model.denoiser.hidden_dim=48"], output_dir=tmp_path / "w"
+    )
+    with pytest.raises(ValueError, match="does not fit this run's model"):
+        load_init_weights(build_module(wider), ckpt)

@@ -59,6 +59,34 @@ def build_module(cfg: DictConfig, datamodule: L.LightningDataModule | None = Non
     )
 
 
+def load_init_weights(module: PolicyModule, source: str) -> dict[str, Any]:
+    """Fine-tuning: start ``module`` (its weights and EMA copy) from a trained policy's EMA weights.
+
+    ``source`` is a ``upp-train`` checkpoint or a shipped policy's name (:mod:`upp.weights`). The
+    normalization statistics come with the weights, replacing those fitted on this run's data:
+    the network was trained on inputs normalized that way. Optimizer, schedule and step start
+    afresh (for an exact resume of a run use ``ckpt_path``). The architecture must match: a
+    mismatch is a ValueError naming the differing keys. Returns what was loaded (for the logs).
+    """
+    from upp.checkpoint import load_policy
+
+    policy, source_cfg = load_policy(source)
+    state = policy.state_dict()
+    own = module.policy.state_dict()
+    missing, unexpected = sorted(set(own) - set(state)), sorted(set(state) - set(own))
+    shapes = sorted(k for k in set(own) & set(state) if own[k].shape != state[k].shape)
+    if missing or unexpected or shapes:
+        raise ValueError(
+            f"init_weights={source!r} does not fit this run's model (another preset or width?): "
+            f"missing {missing[:5]}, unexpected {unexpected[:5]}, other shapes {shapes[:5]}"
+        )
+    module.policy.load_state_dict(state)
+    if module.ema is not None:
+        module.ema.module.load_state_dict(state)
+    log.info("initialised from %s (its EMA weights and normalization statistics)", source)
+    return {"init_weights": str(source), "init_task": source_cfg.get("task_name")}
+
+
 def train(cfg: DictConfig) -> dict[str, Any]:
     """Fit a policy as ``cfg`` says; returns the final metrics and the checkpoint paths."""
     if cfg.get("torch_threads"):
@@ -66,6 +94,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     L.seed_everything(cfg.seed, workers=True)
     datamodule = instantiate(cfg.data)
     module = build_module(cfg, datamodule)
+    if cfg.get("init_weights") and not cfg.get("ckpt_path"):
+        load_init_weights(module, str(cfg.init_weights))
     loggers = instantiate_dict(cfg.get("logger"), "logger")
     callbacks = instantiate_dict(cfg.get("callbacks"), "callbacks")
     trainer: L.Trainer = instantiate(

@@ -21,6 +21,9 @@ tags: []
 seed: 0
 # Checkpoint to resume from (exact resume: weights, EMA, optimizer, scheduler, step, RNG state).
 ckpt_path: null
+# Fine-tuning: start from a trained policy's EMA weights and normalization (a .ckpt or a shipped
+# name such as cpu_x3_36k); optimizer, schedule and step start afresh. Ignored when ckpt_path resumes.
+init_weights: null
 # Intra-op CPU threads (null: torch's default). Set 1 when other processes share the cores:
 # competing OpenMP threads can slow small models down by orders of magnitude.
 torch_threads: null

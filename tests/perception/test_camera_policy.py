@@ -56,3 +56,23 @@ def test_the_composed_policy_exports_with_parity(camera_ckpt, tmp_path):
 def test_a_missing_policy_file_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="does not exist"):
         compose_camera_policy(tmp_path / "none.ckpt", tmp_path / "det.pt", tmp_path / "out.ckpt")
+
+
+def test_the_detector_of_a_camera_policy_goes_behind_another_policy(tmp_path):
+    """--detector cpu_x3_36k_cam: the shipped camera-only policy's detector, bit for bit, in front
+    of another object-pose policy; a checkpoint without a detector is refused by name."""
+    from upp.perception.compose import detector_of_camera_policy
+
+    compose_camera_policy("cpu_x3", "cpu_x3_36k_cam", tmp_path / "cam.ckpt")
+    shipped, _ = load_policy("cpu_x3_36k_cam")
+    composed, _ = load_policy(tmp_path / "cam.ckpt")
+    want = shipped.encoder.detector.state_dict()
+    for k, v in composed.encoder.detector.state_dict().items():
+        assert torch.equal(v, want[k]), k
+    plain, _ = load_policy("cpu_x3")
+    for k, v in plain.denoiser.state_dict().items():
+        assert torch.equal(composed.denoiser.state_dict()[k], v), k
+    detector, meta = detector_of_camera_policy("cpu_x3_36k_cam")
+    assert isinstance(detector, BlockDetector) and meta["from_camera_policy"] == "cpu_x3_36k_cam"
+    with pytest.raises(ValueError, match="is not a camera-only policy"):
+        detector_of_camera_policy("cpu_x3")

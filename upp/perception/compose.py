@@ -4,7 +4,8 @@ The object-pose policy (``model/encoder=objects``: ObjectTokenEncoder) reads the
 poses; the composed one reads the table image instead: its encoder becomes a
 :class:`~upp.models.detected_encoder.DetectedObjectEncoder` with the same calibration, features and
 weights, and the detector's weights go into the checkpoint (self-contained: no detector path is
-needed to load it). The checkpoint holds the EMA weights only, like a shipped one, and loads with
+needed to load it). The detector may also be taken from another camera-only checkpoint (a shipped
+one such as ``cpu_x3_36k_cam``), so that a new object-pose policy reads through an evaluated detector. The checkpoint holds the EMA weights only, like a shipped one, and loads with
 ``upp-eval checkpoint=...``, ``upp-export`` and the runtime. Command: ``scripts/camera_policy.py``.
 """
 
@@ -15,11 +16,43 @@ from pathlib import Path
 
 from upp.checkpoint import atomic_torch_save, load_checkpoint_file
 from upp.fileio import file_sha256
+from upp.models.detector import BlockDetector
 from upp.perception.training import load_detector
 from upp.weights import resolve_policy_path
 
 OBJECT_ENCODER = "upp.models.object_encoder.ObjectTokenEncoder"
 DETECTED_ENCODER = "upp.models.detected_encoder.DetectedObjectEncoder"
+
+
+def detector_of_camera_policy(path: str | Path) -> tuple[BlockDetector, dict]:
+    """The block detector inside a camera-only checkpoint written by :func:`compose_camera_policy`
+    (or a shipped one by name, e.g. ``cpu_x3_36k_cam``) and what it records of its source: so that
+    another object-pose policy can be put behind the same, already evaluated detector."""
+    src = resolve_policy_path(path)
+    if not src.is_file():
+        raise FileNotFoundError(f"camera-only checkpoint {str(src)!r} does not exist")
+    ckpt = load_checkpoint_file(src)
+    encoder = ckpt.get("upp_config", {}).get("model", {}).get("encoder", {}) if isinstance(ckpt, dict) else {}
+    if encoder.get("_target_") != DETECTED_ENCODER or "detector" not in encoder:
+        raise ValueError(
+            f"{str(src)!r} is not a camera-only policy (its encoder is {encoder.get('_target_')!r}, "
+            f"expected {DETECTED_ENCODER!r}); pass a detector file from scripts/train_detector.py instead"
+        )
+    prefix = "ema.module.encoder.detector."
+    state = {k[len(prefix) :]: v for k, v in ckpt["state_dict"].items() if k.startswith(prefix)}
+    detector = BlockDetector(**encoder["detector"])
+    detector.load_state_dict(state)
+    camera = dict(ckpt.get("upp_camera", {}))
+    meta = {"val": camera.get("detector_val"), "from_camera_policy": str(path), "source": camera}
+    return detector, meta
+
+
+def _detector(path: str | Path) -> tuple[BlockDetector, dict]:
+    """A detector file (scripts/train_detector.py), else the detector of a camera-only checkpoint."""
+    resolved = resolve_policy_path(path)
+    if resolved.is_file() and resolved.suffix == ".ckpt":
+        return detector_of_camera_policy(resolved)
+    return load_detector(path)
 
 
 def compose_camera_policy(policy_path: str | Path, detector_path: str | Path, out: str | Path) -> dict:
@@ -33,7 +66,7 @@ def compose_camera_policy(policy_path: str | Path, detector_path: str | Path, ou
     encoder = ckpt["upp_config"]["model"]["encoder"]
     if encoder.get("_target_") != OBJECT_ENCODER:
         raise ValueError(f"{src} has encoder {encoder.get('_target_')!r}; this needs {OBJECT_ENCODER!r}")
-    detector, meta = load_detector(detector_path)
+    detector, meta = _detector(detector_path)
     cfg = copy.deepcopy(ckpt["upp_config"])
     cfg["model"]["encoder"] = {**encoder, "_target_": DETECTED_ENCODER, "detector": detector.config()}
     cfg["task_name"] = f"{cfg.get('task_name', 'policy')}_camera"
@@ -46,7 +79,7 @@ def compose_camera_policy(policy_path: str | Path, detector_path: str | Path, ou
         "policy": str(policy_path),
         "policy_sha256": file_sha256(src),
         "detector": str(detector_path),
-        "detector_sha256": file_sha256(detector_path),
+        "detector_sha256": file_sha256(resolve_policy_path(detector_path)),
         "detector_val": meta.get("val"),
     }
     kept = {

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The embedded default job, on CPU: collect a small demonstration dataset with the scripted
 # experts, train the `cpu` preset on it, evaluate it on the Table I suite, evaluate the shipped
-# policy cpu_x3_36k (upp/weights/cpu_x3_36k/MODEL_CARD.md) on the same episodes and print both side by side.
+# policy cpu_x5_ft (upp/weights/cpu_x5_ft/MODEL_CARD.md) on the same episodes and print both side by side.
 # ~20-35 min on 2 CPU cores, depending on the CPU (measured runs: docs/results.md, Timing); the
 # shipped policy's evaluation (the first 20 of the episodes per task) adds ~1.5 min. Outputs go to
 # outputs/quickstart/.
@@ -13,7 +13,7 @@ export MUJOCO_GL=${MUJOCO_GL:-egl}
 OUT=outputs/quickstart
 STEPS=${UPP_QUICKSTART_STEPS:-6000}
 EPISODES=${UPP_QUICKSTART_EPISODES:-50}
-SHIPPED=${UPP_QUICKSTART_SHIPPED:-cpu_x3_36k}
+SHIPPED=${UPP_QUICKSTART_SHIPPED:-cpu_x5_ft}
 SHIPPED_EPISODES=${UPP_QUICKSTART_SHIPPED_EPISODES:-20}
 start=$(date +%s)
 

@@ -15,7 +15,7 @@ def test_the_default_page_is_the_best_shipped_policy_on_a_grouping_scene(tmp_pat
     cfg = compose_config("gui", output_dir=tmp_path)
     s = session_config(cfg)
     assert (s.policy, s.preset, s.seed, s.task, s.display_height_px) == (
-        "cpu_x3_36k",
+        "cpu_x5_ft",
         "table1/grouping",
         0,
         "grouping",

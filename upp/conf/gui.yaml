@@ -1,6 +1,6 @@
 # Root config of `upp-gui` (also `python -m upp.gui`): the prompt page. Pick the task, click u1 and
 # u2 on the table-camera image in a browser, watch the policy push (upp/gui, docs/gui.md).
-#   upp-gui open_browser=true                   # shipped policy cpu_x3_36k, scene table1/grouping: http://127.0.0.1:8765/
+#   upp-gui open_browser=true                   # shipped policy cpu_x5_ft, scene table1/grouping: http://127.0.0.1:8765/
 #   upp-gui policy=<run>/checkpoints/last.ckpt preset=table2/grouping_5 seed=3 port=8080
 #   upp-gui host=0.0.0.0                        # reachable from other machines (anyone who reaches it can drive the sim)
 defaults:
@@ -18,7 +18,7 @@ port: 8765
 open_browser: false
 # A .ckpt, an exported .pt, or a shipped policy by name (`python -m upp.weights` lists them); the page
 # can load another. Prompt-conditioned policies only.
-policy: cpu_x3_36k
+policy: cpu_x5_ft
 # The scene the page opens on: a preset of upp.sim.scenes and a seed of upp-eval's evaluation stream.
 preset: table1/grouping
 seed: 0

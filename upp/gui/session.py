@@ -54,7 +54,7 @@ _STOP = object()
 class SessionConfig:
     """The page's starting point (``conf/gui.yaml``): policy, scene, task, display, run defaults."""
 
-    policy: str = "cpu_x3_36k"
+    policy: str = "cpu_x5_ft"
     preset: str = "table1/grouping"
     seed: int = 0
     task: str = "grouping"

@@ -2,7 +2,7 @@
 # The embedded default job, on CPU: collect a small demonstration dataset with the scripted
 # experts, train the `cpu` preset on it, evaluate it on the Table I suite, evaluate the shipped
 # policy cpu_x5_ft (upp/weights/cpu_x5_ft/MODEL_CARD.md) on the same episodes and print both side by side.
-# ~20-35 min on 2 CPU cores, depending on the CPU (measured runs: docs/results.md, Timing); the
+# ~13 min on a quiet 2-core AVX-512 EPYC, 20-35 min on AVX2-only ones (docs/results.md, Timing); the
 # shipped policy's evaluation (the first 20 of the episodes per task) adds ~1.5 min. Outputs go to
 # outputs/quickstart/.
 # UPP_QUICKSTART_SHIPPED=0 skips the shipped policy; UPP_QUICKSTART_SHIPPED_EPISODES (default 20 per task, ~1.5 min) sets its episodes.

@@ -5,7 +5,8 @@ poses; the composed one reads the table image instead: its encoder becomes a
 :class:`~upp.models.detected_encoder.DetectedObjectEncoder` with the same calibration, features and
 weights, and the detector's weights go into the checkpoint (self-contained: no detector path is
 needed to load it). The detector may also be taken from another camera-only checkpoint (a shipped
-one such as ``cpu_x3_36k_cam``), so that a new object-pose policy reads through an evaluated detector. The checkpoint holds the EMA weights only, like a shipped one, and loads with
+one such as ``cpu_x3_36k_cam``), so that a new object-pose policy reads through an evaluated
+detector. The checkpoint holds the EMA weights only, like a shipped one, and loads with
 ``upp-eval checkpoint=...``, ``upp-export`` and the runtime. Command: ``scripts/camera_policy.py``.
 """
 
@@ -14,7 +15,7 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
-from upp.checkpoint import atomic_torch_save, load_checkpoint_file
+from upp.checkpoint import atomic_torch_save, load_checkpoint_file, load_policy
 from upp.fileio import file_sha256
 from upp.models.detector import BlockDetector
 from upp.perception.training import load_detector
@@ -26,25 +27,17 @@ DETECTED_ENCODER = "upp.models.detected_encoder.DetectedObjectEncoder"
 
 def detector_of_camera_policy(path: str | Path) -> tuple[BlockDetector, dict]:
     """The block detector inside a camera-only checkpoint written by :func:`compose_camera_policy`
-    (or a shipped one by name, e.g. ``cpu_x3_36k_cam``) and what it records of its source: so that
-    another object-pose policy can be put behind the same, already evaluated detector."""
-    src = resolve_policy_path(path)
-    if not src.is_file():
-        raise FileNotFoundError(f"camera-only checkpoint {str(src)!r} does not exist")
-    ckpt = load_checkpoint_file(src)
-    encoder = ckpt.get("upp_config", {}).get("model", {}).get("encoder", {}) if isinstance(ckpt, dict) else {}
-    if encoder.get("_target_") != DETECTED_ENCODER or "detector" not in encoder:
+    (or a shipped one by name, e.g. ``cpu_x3_36k_cam``), rebuilt by :func:`upp.checkpoint.load_policy`:
+    so that another object-pose policy can be put behind the same, already evaluated detector."""
+    policy, cfg = load_policy(path)
+    detector = getattr(policy.encoder, "detector", None)
+    if not isinstance(detector, BlockDetector):
         raise ValueError(
-            f"{str(src)!r} is not a camera-only policy (its encoder is {encoder.get('_target_')!r}, "
-            f"expected {DETECTED_ENCODER!r}); pass a detector file from scripts/train_detector.py instead"
+            f"{str(path)!r} is not a camera-only policy (its encoder is "
+            f"{cfg['model']['encoder'].get('_target_')!r}, expected {DETECTED_ENCODER!r}); pass a "
+            "detector file from scripts/train_detector.py instead"
         )
-    prefix = "ema.module.encoder.detector."
-    state = {k[len(prefix) :]: v for k, v in ckpt["state_dict"].items() if k.startswith(prefix)}
-    detector = BlockDetector(**encoder["detector"])
-    detector.load_state_dict(state)
-    camera = dict(ckpt.get("upp_camera", {}))
-    meta = {"val": camera.get("detector_val"), "from_camera_policy": str(path), "source": camera}
-    return detector, meta
+    return detector, {"val": None, "from_camera_policy": str(path)}
 
 
 def _detector(path: str | Path) -> tuple[BlockDetector, dict]:

@@ -23,6 +23,7 @@ _ = single_thread
         ("prompt", "diffusion", None, {}),
         ("prompt", "flow_matching", None, {"encoder": "objects", "action_frame": "relative"}),
         ("prompt", "flow_matching", None, {"encoder": "objects_flat", "action_frame": "relative"}),
+        ("prompt", "flow_matching", None, {"encoder": "objects_flat", "action_frame": "task"}),
     ],
 )
 def test_exported_sampler_matches_eager(

@@ -46,6 +46,9 @@ ACTION_RELATIVE = "action.relative"
 # window, handed to encoders that compare object poses with the EE in robot units
 # (``upp.models.object_encoder.ObjectTokenEncoder(ee_relative_scale_m=...)``).
 STATE_RAW = "observation.state.raw"
+# Internal batch key: the task frame of each row's prompt (B, 4) [origin_x_m, origin_y_m, cos phi,
+# sin phi], set by the policy with ``action_frame="task"`` (``upp.models.task_frame``).
+TASK_FRAME = "task_frame"
 POSITION_DIMS = 3  # x, y, z lead STATE and ACTION
 
 STATE_DIM = 7

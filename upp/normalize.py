@@ -22,7 +22,7 @@ from torch import Tensor, nn
 
 from upp import keys
 
-ACTION_FRAMES = ("absolute", "relative")
+ACTION_FRAMES = ("absolute", "relative", "task")
 
 
 class MinMaxNormalizer(nn.Module):

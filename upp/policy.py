@@ -29,6 +29,7 @@ from upp import keys
 from upp.models.conditioning import GoalConditioner
 from upp.models.crop import PromptAwareCrop
 from upp.models.encoder import PerceptionEncoder
+from upp.models.task_frame import chunk_into, chunk_out, frame_from_points, pose_into, task_frame_stats
 from upp.normalize import ACTION_FRAMES, MinMaxNormalizer, absolute_from_relative, relative_to_state
 from upp.objectives.base import ModelFn, Objective, masked_mse
 from upp.objectives.cfg import guided_model_fn
@@ -62,7 +63,13 @@ class Policy(nn.Module):
             absolute; normalized with ``keys.ACTION_RELATIVE`` statistics). Relative chunks take
             away the "copy the current pose" shortcut: expert commands sit millimetres from the
             measured pose, so an absolute-pose model can score well while standing still.
-            Inputs and outputs of ``predict_chunk`` are world-frame poses in both cases.
+            ``"task"``: relative chunks in the task frame of the prompt (``upp.models.task_frame``:
+            origin at the prompted object, x axis towards the prompt's second point, yaw modulo
+            pi), the observed EE pose in the same frame, and the encoder's offsets turned into it;
+            needs prompt conditioning and an encoder that back-projects the prompt
+            (``ObjectTokenEncoder``). Pushing looks the same in every task frame, so each
+            demonstration teaches every direction at once.
+            Inputs and outputs of ``predict_chunk`` are world-frame poses in every case.
     """
 
     def __init__(
@@ -128,6 +135,13 @@ class Policy(nn.Module):
             action_dim=keys.ACTION_DIM, horizon=horizon, obs_dim=self.obs_encoder.dim, goal_dim=goal_dim
         )
         self.objective = objective
+        if action_frame == "task" and (
+            self.conditioning != "prompt" or not hasattr(encoder, "prompt_points")
+        ):
+            raise ValueError(
+                "action_frame='task' needs prompt conditioning and an encoder that back-projects the prompt "
+                f"(ObjectTokenEncoder); got conditioning={self.conditioning!r}, encoder={type(encoder).__name__}"
+            )
         # Object poses are min-max normalized unless the encoder reads them in robot units
         # (``ObjectTokenEncoder`` projects them through the camera).
         env_state_raw = not encoder.normalizes_env_state
@@ -192,13 +206,16 @@ class Policy(nn.Module):
         """Store min/max of each normalized key (STATE, ACTION, and ENV_STATE for the low-dim encoder;
         with ``action_frame="relative"`` the action normalizer takes ``keys.ACTION_RELATIVE``)."""
         source = {k: k for k in self.normalized_keys()}
-        if self.action_frame == "relative":
+        if self.action_frame in ("relative", "task"):
             source[keys.ACTION] = keys.ACTION_RELATIVE
         missing = [s for s in source.values() if s not in stats]
         if missing:
             raise KeyError(f"normalization stats missing keys {missing}; got {sorted(stats)}")
         for key, src in source.items():
-            self.normalizers[_NORMALIZED[key]].set_stats(stats[src])
+            entry = stats[src]
+            if self.action_frame == "task" and key in (keys.STATE, keys.ACTION):
+                entry = task_frame_stats(entry, about_origin=key == keys.ACTION)
+            self.normalizers[_NORMALIZED[key]].set_stats(entry)
 
     def normalized_keys(self) -> list[str]:
         """The batch keys the policy min-max normalizes (the stats it stores)."""
@@ -260,14 +277,27 @@ class Policy(nn.Module):
         out = {k: batch[k].to(device, non_blocking=True) for k in wanted if k in batch}
         if self.action_frame == "relative" and keys.ACTION in out:
             out[keys.ACTION] = relative_to_state(out[keys.ACTION].float(), out[keys.STATE][:, -1].float())
+        if self.action_frame == "task":
+            frame = self.task_frame(out)
+            out[keys.TASK_FRAME] = frame
+            if keys.ACTION in out:
+                out[keys.ACTION] = chunk_into(out[keys.ACTION].float(), out[keys.STATE][:, -1].float(), frame)
         if self.crop is not None:
             out = self.crop(out)
         if self.encoder.reads_raw_state:
             out[keys.STATE_RAW] = out[keys.STATE].float()  # (B, T_obs, 7) before normalization
+        if self.action_frame == "task":
+            out[keys.STATE] = pose_into(out[keys.STATE].float(), out[keys.TASK_FRAME])
         for key in self.normalized_keys():
             if key in out:
                 out[key] = self.normalizer(key).normalize(out[key].float())
         return out
+
+    def task_frame(self, batch: Mapping[str, Tensor]) -> Tensor:
+        """(B, 4) task frames of the batch's prompts (``upp.models.task_frame``), from the goal as
+        given: guidance's null rows share their row's frame, so both predict in the same axes."""
+        p1, p2 = self.encoder.prompt_points(batch[keys.GOAL].to(self._device()).float())
+        return frame_from_points(p1, p2)
 
     @property
     def _encoder_reads_goal(self) -> bool:
@@ -351,9 +381,11 @@ class Policy(nn.Module):
         """Normalized chunk (B, T_pred, 7) -> world-frame EE poses; ``batch`` gives the raw
         current state q_t (``batch[STATE][:, -1]``) for relative chunks."""
         actions = self.normalizer(keys.ACTION).unnormalize(normalized)
+        now = batch[keys.STATE][:, -1].to(actions.device, actions.dtype)
         if self.action_frame == "relative":
-            now = batch[keys.STATE][:, -1].to(actions.device, actions.dtype)
             actions = absolute_from_relative(actions, now)
+        elif self.action_frame == "task":
+            actions = chunk_out(actions, now, self.task_frame(batch))
         return actions
 
     def reset(self) -> None:

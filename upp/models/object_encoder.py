@@ -33,6 +33,12 @@ from a few hundred demonstrations. The goal comes from the policy *after* the nu
 substitution, so the null goal (dropout, CFG's null branch) zeroes these features like every other
 use of g; under goal-image conditioning there are no prompt points and they are zero throughout.
 
+In the task frame (the policy's ``action_frame="task"``, ``upp.models.task_frame``) the batch holds
+each row's frame, and every vector feature turns into it: the offsets from the EE and from the
+prompt points, and the orientation (cos 2 (theta - phi), sin 2 (theta - phi)). The workspace-scaled
+position and the projection stay in the world: where the task lies on the table still tells the
+policy how close the workspace's edges are.
+
 ``layout``: ``"tokens"`` (one token per object, as above) or ``"flat"`` (the features of all slots
 concatenated per step -> MLP -> one token per step; the ``objects`` config). With per-object tokens
 the denoiser's cross-attention must find the prompted object and relate it to the others on its
@@ -54,6 +60,7 @@ from upp import keys
 from upp.camera import back_project_normalized, project_normalized
 from upp.models.lowdim_encoder import EnvStateEncoder
 from upp.models.table_projection import camera_tensors
+from upp.models.task_frame import frame_yaw, rotate_into
 from upp.prompt import GOAL_DIM, task_index
 
 OBJECT_TOKEN_FEATURES = 7  # without the EE-relative offsets (2 more with ee_relative_scale_m)
@@ -168,15 +175,27 @@ class ObjectTokenEncoder(EnvStateEncoder):
         return self.back_project(u1) * valid, self.back_project(u2) * valid
 
     def object_features(
-        self, env_state: Tensor, ee_state: Tensor | None = None, goal: Tensor | None = None
+        self,
+        env_state: Tensor,
+        ee_state: Tensor | None = None,
+        goal: Tensor | None = None,
+        frame: Tensor | None = None,
     ) -> Tensor:
         """(B, T, MAX_OBJECTS * 4) poses in robot units [+ EE state (B, T, 7) in robot units]
-        [+ goal vector (B, 8)] -> (B, T, MAX_OBJECTS, num_features) features."""
+        [+ goal vector (B, 8)] [+ task frames (B, 4)] -> (B, T, MAX_OBJECTS, num_features) features."""
         b, t, d = env_state.shape
         if d != keys.ENV_STATE_DIM:
             raise ValueError(f"{keys.ENV_STATE!r} must have {keys.ENV_STATE_DIM} features, got {d}")
         obj = env_state.reshape(b, t, keys.MAX_OBJECTS, keys.OBJECT_FEATURES)
         xy, theta, present = obj[..., :2], obj[..., 2:3], obj[..., 3:4]
+
+        def turn(vec: Tensor) -> Tensor:  # world offsets -> the task frame's axes (identity without one)
+            return vec if frame is None else rotate_into(vec, frame)
+
+        if frame is not None:
+            if tuple(frame.shape) != (b, 4):
+                raise ValueError(f"{keys.TASK_FRAME!r} must be ({b}, 4), got {tuple(frame.shape)}")
+            theta = theta - frame_yaw(frame)[:, None, None, None]
         parts = [present, (xy - self.ws_mid) / self.ws_half, torch.cos(2 * theta), torch.sin(2 * theta)]
         parts.append(self.project(xy))
         if self.ee_relative_scale_m is not None:
@@ -186,7 +205,7 @@ class ObjectTokenEncoder(EnvStateEncoder):
                     f"EE-relative object features need the raw EE state ({b}, {t}, {keys.STATE_DIM}) "
                     f"({keys.STATE_RAW!r}, passed by the policy), got {got}"
                 )
-            parts.append((xy - ee_state[:, :, None, :2]) / self.ee_relative_scale_m)
+            parts.append(turn(xy - ee_state[:, :, None, :2]) / self.ee_relative_scale_m)
         if self.goal_relative:
             if goal is None:  # no prompt (goal-image conditioning): the null goal's zeros
                 parts.append(torch.zeros_like(xy.repeat(1, 1, 1, 2)))
@@ -195,7 +214,7 @@ class ObjectTokenEncoder(EnvStateEncoder):
                     raise ValueError(f"goal must have {b} rows like the poses, got {tuple(goal.shape)}")
                 valid = (goal[:, 0] < 0.5).to(xy.dtype)[:, None, None, None]
                 for point in self.prompt_points(goal.float()):
-                    parts.append((point[:, None, None, :] - xy) / self.ee_relative_scale_m * valid)
+                    parts.append(turn(point[:, None, None, :] - xy) / self.ee_relative_scale_m * valid)
         return torch.cat(parts, dim=-1) * present  # empty slots: all zeros
 
     def example_raw_inputs(
@@ -218,7 +237,7 @@ class ObjectTokenEncoder(EnvStateEncoder):
         """Tokens of the poses ``env_state`` (B, T, MAX_OBJECTS * 4) in robot units, with the raw EE
         state from ``batch`` where the features need it."""
         ee = batch.get(keys.STATE_RAW) if self.reads_raw_state else None
-        feats = self.object_features(env_state, ee, goal)  # (B, T, N, F)
+        feats = self.object_features(env_state, ee, goal, batch.get(keys.TASK_FRAME))  # (B, T, N, F)
         if self.layout == "flat":
             return self.mlp(feats.flatten(2))  # (B, T, out_dim)
         return self.mlp(feats)  # (B, T, N, out_dim)

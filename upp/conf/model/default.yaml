@@ -14,8 +14,10 @@ n_action_steps: ${shape.n_action_steps}
 image_shape:
   - ${shape.image_height}
   - ${shape.image_width}
-# Action chunk frame: absolute (paper: EE poses in the world frame) or relative (positions
-# relative to the current EE position; see upp.policy.Policy).
+# Action chunk frame: absolute (paper: EE poses in the world frame), relative (positions
+# relative to the current EE position) or task (relative, in the prompt's task frame: origin at the
+# prompted object, x towards the second prompt point; object encoders only; see upp.policy.Policy
+# and upp.models.task_frame).
 action_frame: absolute
 # Classifier-free guidance scale gamma (paper 5.0; 1.0 = plain conditional, one pass).
 cfg_scale: 5.0

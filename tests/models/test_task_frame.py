@@ -167,3 +167,24 @@ def test_task_frame_policy_predicts_world_chunks():
     torch.testing.assert_close(chunk[..., 3:].norm(dim=-1), torch.ones(2, 16))  # unit quaternions
     loss, _ = policy.train()(batch)
     assert torch.isfinite(loss)
+
+
+def test_singulation_point_lies_along_the_clicked_pixel_direction():
+    from upp.camera import CameraConfig
+    from upp.models.object_encoder import ObjectTokenEncoder
+
+    camera = CameraConfig()
+    w, h = camera.ref_width_px, camera.ref_height_px
+    direction = torch.tensor([0.6, 0.8])  # unit, in pixels (upp.prompt's goal vector)
+    goal = torch.zeros(1, 8)
+    goal[0, 3] = 1.0  # singulation
+    goal[0, 4:6] = torch.tensor([0.5, 0.5])
+    goal[0, 6:8] = direction
+    for pixel_direction, parallel in ((True, True), (False, False)):
+        enc = ObjectTokenEncoder(
+            camera, ee_relative_scale_m=0.1, goal_relative=True, pixel_direction=pixel_direction
+        )
+        _, p2 = enc.prompt_points(goal)
+        step_px = (enc.project(p2) - goal[:, 4:6]) * torch.tensor([w, h])
+        cosine = float(torch.nn.functional.cosine_similarity(step_px, direction[None]))
+        assert (cosine > 1 - 1e-5) == parallel, (pixel_direction, cosine)

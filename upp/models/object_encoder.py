@@ -63,6 +63,11 @@ from upp.models.table_projection import camera_tensors
 from upp.models.task_frame import frame_yaw, rotate_into
 from upp.prompt import GOAL_DIM, task_index
 
+
+def _field(camera: Mapping[str, object] | object, name: str) -> object:
+    return camera[name] if isinstance(camera, Mapping) else getattr(camera, name)
+
+
 OBJECT_TOKEN_FEATURES = 7  # without the EE-relative offsets (2 more with ee_relative_scale_m)
 LAYOUTS = ("tokens", "flat")
 
@@ -86,6 +91,10 @@ class ObjectTokenEncoder(EnvStateEncoder):
             ``ee_relative_scale_m`` for the length scale). The policy passes the goal vector under
             prompt conditioning and None otherwise (goal image: no prompt points, zeros as for
             the null goal).
+        pixel_direction: a singulation goal vector holds its direction in *pixels* (``upp.prompt``);
+            True steps along it in pixels, so P2 lies in the clicked direction. False (what
+            checkpoints trained before 2026-12-24 read) adds it to the normalized u1 as it is,
+            which turns it by the image's aspect ratio (up to 8 degrees at 4:3).
     """
 
     normalizes_env_state = False  # reads object poses in robot units (the policy leaves them raw)
@@ -101,8 +110,10 @@ class ObjectTokenEncoder(EnvStateEncoder):
         ee_relative_scale_m: float | None = None,
         layout: str = "tokens",
         goal_relative: bool = False,
+        pixel_direction: bool = False,
     ) -> None:
         super().__init__()
+        self.pixel_direction = bool(pixel_direction)
         if goal_relative and ee_relative_scale_m is None:
             raise ValueError("goal_relative=True needs ee_relative_scale_m (the offsets' length scale)")
         self.goal_relative = bool(goal_relative)
@@ -119,8 +130,11 @@ class ObjectTokenEncoder(EnvStateEncoder):
             raise ValueError(
                 f"workspace bounds must be (lo, hi) with hi > lo, got x={workspace_x_m}, y={workspace_y_m}"
             )
-        for name, value in camera_tensors(camera).items():  # the table camera's calibration
+        tensors = camera_tensors(camera)  # the table camera's calibration
+        for name, value in tensors.items():
             self.register_buffer(name, value)
+        # (dx, dy) pixels are (dx / W, dy / H) normalized: the direction's y grows by W / H.
+        self.aspect = float(_field(camera, "ref_width_px")) / float(_field(camera, "ref_height_px"))
         self.register_buffer("ws_mid", torch.tensor(bounds.mean(1), dtype=torch.float32))  # (2,)
         self.register_buffer("ws_half", torch.tensor((bounds[:, 1] - bounds[:, 0]) / 2, dtype=torch.float32))
         self.point_height_m = float(point_height_m)
@@ -170,7 +184,8 @@ class ObjectTokenEncoder(EnvStateEncoder):
             raise ValueError(f"goal must be (B, {GOAL_DIM}), got {tuple(goal.shape)}")
         u1, second = goal[:, 4:6], goal[:, 6:8]
         singulation = goal[:, 1 + task_index("singulation")] > 0.5
-        u2 = torch.where(singulation[:, None], u1 + 0.1 * second, second)
+        step = second * second.new_tensor([1.0, self.aspect]) if self.pixel_direction else second
+        u2 = torch.where(singulation[:, None], u1 + 0.1 * step, second)
         valid = (goal[:, 0] < 0.5).to(goal.dtype)[:, None]  # the null goal has no points
         return self.back_project(u1) * valid, self.back_project(u2) * valid
 

@@ -14,3 +14,6 @@ layout: flat
 # Each object's offset from the prompt points back-projected onto the table (prompt conditioning
 # only; the goal-image baseline sets it false).
 goal_relative: true
+# A singulation prompt's direction is in pixels: step along it in pixels (false: the features of
+# checkpoints trained before 2026-12-24, which turn it by the image's aspect ratio).
+pixel_direction: true

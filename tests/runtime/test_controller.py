@@ -141,3 +141,53 @@ def test_every_action_leaves_through_the_guard():
     assert report["ticks"] == 4 and report["rejected_nonfinite"] == 1
     assert report["clipped_workspace"] == 1 and report["clipped_z"] == 1 and report["clipped_step"] >= 1
     assert report["projected_tilt"] == 1
+
+
+class Modes:
+    """A two-mode chunk predictor: the sign of a row's noise picks a direction, +x or -y, and the
+    chunk walks 1 per step along it from the slot's state (what a policy that may push a block from
+    two faces does)."""
+
+    def __init__(self) -> None:
+        self.rows: list[int] = []
+
+    def __call__(self, batch: dict[str, torch.Tensor], noise: torch.Tensor) -> torch.Tensor:
+        self.rows.append(noise.shape[0])
+        start = batch[keys.STATE][:, -1]  # (B, 7)
+        steps = torch.arange(1, noise.shape[1] + 1, dtype=torch.float32)[None, :, None]
+        direction = torch.where(noise[:, :1, :1] > 0, torch.tensor([1.0, 0.0]), torch.tensor([0.0, -1.0]))
+        chunk = start[:, None, :].repeat(1, noise.shape[1], 1)
+        chunk[..., :2] = start[:, None, :2] + steps * direction
+        return chunk
+
+
+def _walk(candidates: int, ticks: int = 24) -> tuple[list[torch.Tensor], Modes]:
+    fn = Modes()
+    ctrl = RecedingHorizonController(fn, 1, 1, 2, 6, (keys.STATE,), candidates=candidates)
+    ctrl.reset(0, {}, noise_seed=3)
+    state = torch.zeros(1, 7)
+    actions = []
+    for _ in range(ticks):
+        action = ctrl.act({keys.STATE: state})
+        actions.append(action[0, :2].clone())
+        state = action.float()  # the "robot" reaches each command
+    return actions, fn
+
+
+def test_coherent_candidates_keep_to_the_chosen_mode():
+    one, fn1 = _walk(candidates=1)
+    many, fn8 = _walk(candidates=8)
+    assert fn1.rows == [1] * 12 and fn8.rows == [8] * 12  # the candidates share one call
+    moves = lambda acts: {tuple((b - a).round().tolist()) for a, b in zip(acts, acts[1:], strict=False)}  # noqa: E731
+    # One draw per chunk switches between the two directions; the most coherent of 8 never does
+    # after the first chunk (with 8 draws, both modes are on offer every time, seed 3).
+    assert len(moves(one)) == 2
+    assert len(moves(many)) == 1
+    # The first chunk is the first candidate: the same actions as one draw with the same stream.
+    torch.testing.assert_close(many[0], one[0])
+
+
+def test_candidates_must_be_a_positive_integer():
+    for bad in (0, -1, 2.5, True):
+        with pytest.raises(ValueError, match="candidates"):
+            RecedingHorizonController(Modes(), 1, 1, 2, 6, (keys.STATE,), candidates=bad)

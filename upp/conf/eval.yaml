@@ -35,6 +35,9 @@ cfg_scale: null
 num_inference_steps: null
 # Actions executed per chunk, T_exec (null: as trained; at most T_pred).
 n_action_steps: null
+# Chunks drawn per prediction, the one most coherent with the previous chunk kept
+# (upp.runtime.controller; null or 1: one draw, as trained).
+candidates: null
 # Episodes per setting recorded as mp4 (prompt drawn).
 videos_per_setting: 1
 # Offset into the evaluation seed stream (eval seeds never coincide with training scenes).

@@ -117,6 +117,7 @@ EVAL_INT_KEYS: dict[str, tuple[int, bool]] = {
     "torch_threads": (0, True),
     "num_inference_steps": (1, True),
     "n_action_steps": (1, True),
+    "candidates": (1, True),
 }
 """Integer keys of ``conf/eval.yaml``: (smallest value, whether null is allowed)."""
 
@@ -155,6 +156,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         cfg.cfg_scale,
         cfg.num_inference_steps,
         cfg.get("n_action_steps"),
+        cfg.get("candidates"),
     )
     # Each episode draws its sampler noise from a seed of (noise_seed, episode): a checkpoint and
     # its exported file, and any n_envs, evaluate to the same episodes.
@@ -175,6 +177,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         "cfg_scale": policy.describe.get("cfg_scale"),
         "num_inference_steps": policy.describe.get("num_inference_steps"),
         "n_action_steps": policy.n_action_steps,
+        "candidates": policy.candidates,
         "guard": guard_config_dict(guard),
         "env": dataclasses.asdict(env_config),  # a resume with other env settings would mix two
     }

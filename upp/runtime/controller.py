@@ -11,6 +11,13 @@ Sampling noise: a slot reset with a ``noise_seed`` draws its chunks' initial noi
 generator, so an episode's actions do not depend on which other episodes share the batch (or on
 how many env processes ran the evaluation); without one, noise comes from torch's global RNG.
 
+Coherent chunks (``candidates`` > 1, after Liu et al., "Bidirectional Decoding", 2024, backward
+coherence only): each new chunk is drawn ``candidates`` times (one batch, each with its own noise),
+and the slot keeps the candidate whose first T_pred - T_exec positions lie nearest the not yet
+executed tail of its previous chunk. A policy that may push a block from several faces then keeps
+to the one it chose instead of switching at every chunk; the first chunk of an episode is the first
+candidate, so ``candidates=1`` and the first chunk are what they always were.
+
 Everything the controller touches is torch and numpy: a robot-side process can run it.
 """
 
@@ -52,6 +59,7 @@ class RecedingHorizonController:
         guard: the motion guard's limits; every slot gets its own guard. ``None``: no guard (only
             for model-level use such as ``Policy.select_action``; every path to an env or a robot
             passes one).
+        candidates: chunks drawn per prediction, the most coherent one kept (module doc; 1: off).
     """
 
     def __init__(
@@ -64,7 +72,11 @@ class RecedingHorizonController:
         observation_keys: Sequence[str],
         device: torch.device | str = "cpu",
         guard: GuardConfig | None = None,
+        candidates: int = 1,
     ) -> None:
+        if isinstance(candidates, bool) or not isinstance(candidates, int) or candidates < 1:
+            raise ValueError(f"candidates must be a positive integer, got {candidates!r}")
+        self.candidates = candidates
         if n_slots <= 0 or n_obs_steps <= 0 or n_action_steps <= 0:
             raise ValueError(
                 f"n_slots, n_obs_steps, n_action_steps must be positive, got {n_slots}, {n_obs_steps}, {n_action_steps}"
@@ -81,11 +93,13 @@ class RecedingHorizonController:
         self._queue: list[deque[Tensor]] = [deque() for _ in range(n_slots)]
         self._goal: list[dict[str, Tensor]] = [{} for _ in range(n_slots)]
         self._noise: list[torch.Generator | None] = [None] * n_slots
+        self._last: list[Tensor | None] = [None] * n_slots  # each slot's previous chunk (coherence)
 
     def reset(self, slot: int, goal: Mapping[str, Tensor], noise_seed: int | None = None) -> None:
         """Start a new episode in ``slot`` with its goal entries (policy layout, no batch dim)."""
         self._history[slot].clear()
         self._queue[slot].clear()
+        self._last[slot] = None
         self._goal[slot] = dict(goal)
         self._noise[slot] = None if noise_seed is None else torch.Generator().manual_seed(int(noise_seed))
         if self.guards is not None:
@@ -112,6 +126,31 @@ class RecedingHorizonController:
                 for s in slots
             ]
         )
+
+    def _predict(self, slots: Sequence[int]) -> Tensor:
+        """(len(slots), T_pred, 7) chunks on the CPU: one draw, or the most coherent of ``candidates``."""
+        n = self.candidates
+        if n == 1:
+            return self.chunk_fn(self._batch(slots), self._draw_noise(slots).to(self.device)).detach().float().cpu()
+        # Row r * len(slots) + i is candidate r of slot i; each slot's noises come from its own stream.
+        noise = torch.stack([self._draw_noise(slots) for _ in range(n)], dim=0).flatten(0, 1)
+        batch = {k: v.repeat(n, *([1] * (v.dim() - 1))) for k, v in self._batch(slots).items()}
+        chunks = self.chunk_fn(batch, noise.to(self.device)).detach().float().cpu()
+        if chunks.ndim != 3 or chunks.shape[0] != n * len(slots):
+            raise ValueError(
+                f"chunk predictor returned shape {tuple(chunks.shape)}, expected ({n * len(slots)}, T_pred, 7)"
+            )
+        chunks = chunks.reshape(n, len(slots), *chunks.shape[1:])
+        keep = chunks.shape[2] - self.n_action_steps
+        chosen = chunks[0].clone()
+        for i, s in enumerate(slots):
+            last = self._last[s]
+            if last is None or keep == 0:
+                continue
+            tail = last[self.n_action_steps :, : keys.POSITION_DIMS]  # what the last chunk planned next
+            gap = (chunks[:, i, :keep, : keys.POSITION_DIMS] - tail).norm(dim=-1).mean(dim=-1)  # (n,)
+            chosen[i] = chunks[int(gap.argmin()), i]
+        return chosen
 
     def _batch(self, slots: Sequence[int]) -> dict[str, Tensor]:
         batch = {
@@ -142,14 +181,14 @@ class RecedingHorizonController:
             history.extend([frame] * (self.n_obs_steps if not history else 1))
         need = [s for s in slots if not self._queue[s]]
         if need:
-            chunk = self.chunk_fn(self._batch(need), self._draw_noise(need).to(self.device))
-            chunk = chunk.detach().float().cpu()  # (B, T_pred, 7)
+            chunk = self._predict(need)  # (B, T_pred, 7)
             if chunk.ndim != 3 or chunk.shape[0] != len(need) or chunk.shape[1] < self.n_action_steps:
                 raise ValueError(
                     f"chunk predictor returned shape {tuple(chunk.shape)}, expected ({len(need)}, >= {self.n_action_steps}, 7)"
                 )
             for row, s in enumerate(need):
                 self._queue[s].extend(chunk[row, : self.n_action_steps])
+                self._last[s] = chunk[row]
         actions = torch.full((self.n_slots, keys.ACTION_DIM), float("nan"), dtype=torch.float64)
         for s in slots:
             action = self._queue[s].popleft()

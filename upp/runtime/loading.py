@@ -36,6 +36,8 @@ class LoadedPolicy:
     describe: dict[str, Any]
     observation_keys: tuple[str, ...]
     goal_keys: tuple[str, ...]
+    candidates: int = 1
+    """Chunks drawn per prediction, the most coherent kept (``RecedingHorizonController``; 1: off)."""
 
     @classmethod
     def from_policy(
@@ -67,6 +69,7 @@ class LoadedPolicy:
             self.observation_keys,
             device,
             guard,
+            self.candidates,
         )
 
 
@@ -77,13 +80,29 @@ def load_policy_file(
     cfg_scale: float | None = None,
     num_inference_steps: int | None = None,
     n_action_steps: int | None = None,
+    candidates: int | None = None,
 ) -> LoadedPolicy:
     """A ``.ckpt`` from upp-train (eager policy) or a ``.pt`` from upp-export (TorchScript), or a
     shipped policy's name (``NAME``: its checkpoint, ``NAME.pt``: its export; an existing path wins).
 
     ``cfg_scale``, ``num_inference_steps`` and ``n_action_steps`` (T_exec) override the trained values;
     None keeps them. T_exec is a rollout setting, so it can also be changed for an exported file.
+    ``candidates`` (None: 1) is one too: the chunks drawn per prediction, the most coherent kept.
     """
+    if candidates is not None and (isinstance(candidates, bool) or int(candidates) != candidates or candidates < 1):
+        raise ValueError(f"candidates must be a positive integer, got {candidates!r}")
+    loaded = _load(path, device, use_ema, cfg_scale, num_inference_steps, n_action_steps)
+    return dataclasses.replace(loaded, candidates=int(candidates or 1))
+
+
+def _load(
+    path: str | Path,
+    device: str,
+    use_ema: bool,
+    cfg_scale: float | None,
+    num_inference_steps: int | None,
+    n_action_steps: int | None,
+) -> LoadedPolicy:
     if n_action_steps is not None and int(n_action_steps) < 1:
         raise ValueError(f"n_action_steps (T_exec) must be >= 1, got {n_action_steps}")
     path = resolve_policy_path(path)

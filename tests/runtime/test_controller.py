@@ -1,3 +1,5 @@
+import itertools
+
 import numpy as np
 import pytest
 import torch
@@ -178,7 +180,7 @@ def test_coherent_candidates_keep_to_the_chosen_mode():
     one, fn1 = _walk(candidates=1)
     many, fn8 = _walk(candidates=8)
     assert fn1.rows == [1] * 12 and fn8.rows == [8] * 12  # the candidates share one call
-    moves = lambda acts: {tuple((b - a).round().tolist()) for a, b in zip(acts, acts[1:], strict=False)}  # noqa: E731
+    moves = lambda acts: {tuple((b - a).round().tolist()) for a, b in itertools.pairwise(acts)}  # noqa: E731
     # One draw per chunk switches between the two directions; the most coherent of 8 never does
     # after the first chunk (with 8 draws, both modes are on offer every time, seed 3).
     assert len(moves(one)) == 2

@@ -131,7 +131,12 @@ class RecedingHorizonController:
         """(len(slots), T_pred, 7) chunks on the CPU: one draw, or the most coherent of ``candidates``."""
         n = self.candidates
         if n == 1:
-            return self.chunk_fn(self._batch(slots), self._draw_noise(slots).to(self.device)).detach().float().cpu()
+            return (
+                self.chunk_fn(self._batch(slots), self._draw_noise(slots).to(self.device))
+                .detach()
+                .float()
+                .cpu()
+            )
         # Row r * len(slots) + i is candidate r of slot i; each slot's noises come from its own stream.
         noise = torch.stack([self._draw_noise(slots) for _ in range(n)], dim=0).flatten(0, 1)
         batch = {k: v.repeat(n, *([1] * (v.dim() - 1))) for k, v in self._batch(slots).items()}

@@ -39,3 +39,39 @@ def test_bench_sim_prints_json():
     for key in ("ticks_per_s", "physics_steps_per_s", "render_pairs_per_s", "reset_s"):
         assert report[key] > 0
     assert report["substeps_per_tick"] == 50 and report["image"] == "320x240"
+
+
+def _json_lines(*args: str) -> list[dict[str, Any]]:
+    out = subprocess.run(
+        [sys.executable, *args], cwd=REPO_ROOT, capture_output=True, text=True, timeout=300, check=True
+    )
+    return [json.loads(line) for line in out.stdout.splitlines() if line.startswith("{")]
+
+
+def test_plot_trajectories_of_the_expert_and_of_a_policy(tmp_path, tiny_checkpoint):
+    from upp.sim.config import EnvConfig
+    from upp.sim.env import PushEnv
+    from upp.sim.experts.rollout import run_expert_episode
+
+    expert = _json_lines(
+        "scripts/plot_trajectories.py", "expert", "--setting", "table1/displacement", "--seeds", "0",
+        "--out", str(tmp_path / "expert"),
+    )  # fmt: skip
+    # The plotted episode is the expert's on the evaluation scene of that seed.
+    env = PushEnv(
+        EnvConfig(scene="table1/displacement", scene_split="eval", image_height_px=96, image_width_px=128)
+    )
+    ep = run_expert_episode(env, 0, record=False)
+    assert expert == [{"seed": 0, "success": ep.success, "length": ep.length, "errors": ep.errors}]
+    plot = cv2.imread(str(tmp_path / "expert" / "table1_displacement_0.png"))
+    assert plot is not None and plot.shape[2] == 3
+    assert (plot != 235).any(axis=2).mean() > 0.005  # paths, outlines, rings and title were drawn
+
+    policy = _json_lines(
+        "scripts/plot_trajectories.py", str(tiny_checkpoint), "--setting", "table1/grouping", "--seeds", "1", "2",
+        "--out", str(tmp_path / "policy"),
+    )  # fmt: skip
+    assert [r["seed"] for r in policy] == [1, 2] and all(r["length"] >= 1 for r in policy)
+    sheet = cv2.imread(str(tmp_path / "policy" / "table1_grouping_sheet.png"))
+    single = cv2.imread(str(tmp_path / "policy" / "table1_grouping_1.png"))
+    assert sheet.shape[0] == single.shape[0] and sheet.shape[1] == 2 * single.shape[1]

@@ -137,11 +137,13 @@ def expert_episodes(setting: str, seeds: list[int]):
     """The scripted expert on the same evaluation scenes."""
     from upp.sim.env import PushEnv
     from upp.sim.experts.rollout import run_expert_episode
+    from upp.sim.scenes import scene_sampler
 
-    env_config = EnvConfig(scene=setting, scene_split="eval", image_height_px=96, image_width_px=128)
+    env_config = EnvConfig(image_height_px=96, image_width_px=128)
     env = PushEnv(env_config)
+    sampler = scene_sampler(setting, split="eval")  # the scenes upp-eval draws (upp.eval.episodes)
     for seed in seeds:
-        ep = run_expert_episode(env, seed, record=True)
+        ep = run_expert_episode(env, seed, scene=sampler.sample(seed), record=True)
         frames = ep.frames
         objects = frames[keys.ENV_STATE].reshape(len(frames[keys.STATE]), -1, 4)
         record = {"success": ep.success, "length": ep.length, "errors": ep.errors, "failure": ep.failure}

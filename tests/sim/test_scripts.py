@@ -52,6 +52,7 @@ def test_plot_trajectories_of_the_expert_and_of_a_policy(tmp_path, tiny_checkpoi
     from upp.sim.config import EnvConfig
     from upp.sim.env import PushEnv
     from upp.sim.experts.rollout import run_expert_episode
+    from upp.sim.scenes import scene_sampler
 
     expert = _json_lines(
         "scripts/plot_trajectories.py", "expert", "--setting", "table1/displacement", "--seeds", "0",

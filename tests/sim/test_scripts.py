@@ -59,10 +59,9 @@ def test_plot_trajectories_of_the_expert_and_of_a_policy(tmp_path, tiny_checkpoi
         "--out", str(tmp_path / "expert"),
     )  # fmt: skip
     # The plotted episode is the expert's on the evaluation scene of that seed.
-    env = PushEnv(
-        EnvConfig(scene="table1/displacement", scene_split="eval", image_height_px=96, image_width_px=128)
-    )
-    ep = run_expert_episode(env, 0, record=False)
+    env = PushEnv(EnvConfig(image_height_px=96, image_width_px=128))
+    scene = scene_sampler("table1/displacement", split="eval").sample(0)  # as upp-eval draws it
+    ep = run_expert_episode(env, 0, scene=scene, record=False)
     assert expert == [{"seed": 0, "success": ep.success, "length": ep.length, "errors": ep.errors}]
     plot = cv2.imread(str(tmp_path / "expert" / "table1_displacement_0.png"))
     assert plot is not None and plot.shape[2] == 3

@@ -47,7 +47,9 @@ def test_a_non_editable_install_runs_the_entry_points_from_another_directory(tmp
     job = run("upp-train", "--cfg", "job")
     assert "task_name: train" in job and "_target_: upp.policy.Policy" in job
     help_text = run("upp-eval", "--help")
-    assert "Configuration groups" in help_text and "shipped policy by name: cpu_x3" in help_text
+    assert "Configuration groups" in help_text and "shipped policy by name: " in help_text
+    listed = help_text.split("shipped policy by name: ", 1)[1].splitlines()[0]
+    assert "cpu_x3" in [name.strip(" ,.") for name in listed.split(",")], listed
     assert "cpu_x3: " in run("upp-weights")
     where = subprocess.run(
         [sys.executable, "-c", "import upp.cli; print(upp.cli.CONFIG_DIR)"],

@@ -96,41 +96,59 @@ def draw(
 
 
 def policy_episodes(policy_name: str, setting: str, seeds: list[int], noise_seed: int):
-    """(seed, record, EE path, object poses, goal) of the policy's evaluation episodes."""
-    import functools
+    """(seed, record, EE path, object poses, goal, env config) of the policy's evaluation episodes,
+    run by upp-eval's own loop (``upp.eval.rollout.run_episodes``) over one recorded env slot."""
+    import gymnasium as gym
 
     from upp.eval.episodes import EpisodeSpec
-    from upp.eval.rollout import episode_noise_seed, make_vector_env
+    from upp.eval.rollout import make_vector_env, run_episodes
     from upp.eval.run import env_config_for, make_eval_env
-    from upp.runtime.controller import env_tensor
     from upp.runtime.guard import GuardConfig
     from upp.runtime.loading import load_policy_file
 
+    class Recorded(gym.Wrapper):
+        """Keeps every episode's EE positions and object poses (one list per reset)."""
+
+        def __init__(self, env: gym.Env) -> None:
+            super().__init__(env)
+            self.paths: list[list[dict[str, np.ndarray]]] = []
+
+        def _keep(self, obs: dict[str, np.ndarray]) -> None:
+            self.paths[-1].append(
+                {
+                    "ee": obs[keys.STATE][:2].copy(),
+                    "objects": obs[keys.ENV_STATE].reshape(-1, 4).copy(),
+                    "goal": obs[keys.GOAL].copy(),
+                }
+            )
+
+        def reset(self, **kwargs):
+            obs, info = self.env.reset(**kwargs)
+            self.paths.append([])
+            self._keep(obs)
+            return obs, info
+
+        def step(self, action):
+            out = self.env.step(action)
+            self._keep(out[0])
+            return out
+
     policy = load_policy_file(policy_name)
     env_config = env_config_for(EnvConfig(), policy.image_hw)
-    envs = make_vector_env(functools.partial(make_eval_env, env_config, policy.conditioning, None), 1)
-    controller = policy.controller(1, "cpu", GuardConfig())
+    recorded = Recorded(make_eval_env(env_config, policy.conditioning, None))
+    envs = make_vector_env(lambda: recorded, 1)  # one slot: in this process
+    specs = [EpisodeSpec(setting, seed, "human", record_video=False, group=setting) for seed in seeds]
     try:
-        for seed in seeds:
-            spec = EpisodeSpec(setting, seed, "human", record_video=False, group=setting)
-            envs.set_attr("next_episode", [spec])
-            obs, _ = envs.reset(options={"reset_mask": np.array([True])})
-            goal = obs[keys.GOAL][0].copy()
-            start = {k: env_tensor(k, obs[k][0]) for k in policy.goal_keys}
-            controller.reset(0, start, noise_seed=episode_noise_seed(noise_seed, spec))
-            ee, objects = [], []
-            while True:
-                tensors = {k: env_tensor(k, obs[k]) for k in (*controller.observation_keys, keys.STATE)}
-                action = controller.act(tensors, np.array([True])).numpy()
-                ee.append(obs[keys.STATE][0][:2].copy())
-                objects.append(obs[keys.ENV_STATE][0].reshape(-1, 4).copy())
-                obs, _, terminated, truncated, _ = envs.step(action)
-                if terminated[0] or truncated[0]:
-                    break
-            record = envs.get_attr("last_record")[0]
-            yield seed, record, np.array(ee), np.array(objects), goal, env_config
+        records = run_episodes(
+            envs, policy.controller(1, "cpu", GuardConfig()), specs, policy.goal_keys, False, noise_seed
+        )
     finally:
         envs.close()
+    # One path per reset; the last reset, after the final episode, only idles the slot.
+    for seed, record, path in zip(seeds, records, recorded.paths[: len(seeds)], strict=True):
+        ee = np.array([p["ee"] for p in path])
+        objects = np.array([p["objects"] for p in path])
+        yield seed, record, ee, objects, path[0]["goal"], env_config
 
 
 def expert_episodes(setting: str, seeds: list[int]):

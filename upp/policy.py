@@ -204,7 +204,9 @@ class Policy(nn.Module):
 
     def set_normalization(self, stats: Mapping[str, Mapping[str, Any]]) -> None:
         """Store min/max of each normalized key (STATE, ACTION, and ENV_STATE for the low-dim encoder;
-        with ``action_frame="relative"`` the action normalizer takes ``keys.ACTION_RELATIVE``)."""
+        with ``action_frame="relative"`` or ``"task"`` the action normalizer takes ``keys.ACTION_RELATIVE``;
+        in the task frame the STATE and ACTION ranges become rotation-invariant ones,
+        ``upp.models.task_frame.task_frame_stats``)."""
         source = {k: k for k in self.normalized_keys()}
         if self.action_frame in ("relative", "task"):
             source[keys.ACTION] = keys.ACTION_RELATIVE

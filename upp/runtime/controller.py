@@ -30,7 +30,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from upp import keys
+from upp import keys, validate
 from upp.runtime.guard import GuardConfig, MotionGuard
 
 ChunkFn = Callable[[Mapping[str, Tensor], Tensor], Tensor]
@@ -74,9 +74,7 @@ class RecedingHorizonController:
         guard: GuardConfig | None = None,
         candidates: int = 1,
     ) -> None:
-        if isinstance(candidates, bool) or not isinstance(candidates, int) or candidates < 1:
-            raise ValueError(f"candidates must be a positive integer, got {candidates!r}")
-        self.candidates = candidates
+        self.candidates = validate.integer("candidates", candidates, 1)
         if n_slots <= 0 or n_obs_steps <= 0 or n_action_steps <= 0:
             raise ValueError(
                 f"n_slots, n_obs_steps, n_action_steps must be positive, got {n_slots}, {n_obs_steps}, {n_action_steps}"

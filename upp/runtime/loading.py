@@ -16,7 +16,7 @@ from typing import Any
 
 import torch
 
-from upp import keys
+from upp import keys, validate
 from upp.fileio import file_sha256
 from upp.runtime.controller import ChunkFn, RecedingHorizonController
 from upp.runtime.guard import GuardConfig
@@ -89,12 +89,9 @@ def load_policy_file(
     None keeps them. T_exec is a rollout setting, so it can also be changed for an exported file.
     ``candidates`` (None: 1) is one too: the chunks drawn per prediction, the most coherent kept.
     """
-    if candidates is not None and (
-        isinstance(candidates, bool) or int(candidates) != candidates or candidates < 1
-    ):
-        raise ValueError(f"candidates must be a positive integer, got {candidates!r}")
+    candidates = 1 if candidates is None else validate.integer("candidates", candidates, 1)
     loaded = _load(path, device, use_ema, cfg_scale, num_inference_steps, n_action_steps)
-    return dataclasses.replace(loaded, candidates=int(candidates or 1))
+    return dataclasses.replace(loaded, candidates=candidates)
 
 
 def _load(

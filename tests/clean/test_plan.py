@@ -18,6 +18,7 @@ from upp.clean.planners import (
     grasp_only,
     rule_cover,
 )
+from upp.sim.config import GoalThresholds
 
 CTX = PlanContext((320, 240), on_table=lambda p: p[1] > 20)  # the top 20 rows show no table
 GOOD = {
@@ -160,6 +161,15 @@ def test_the_rule_cover_groups_near_aligned_pairs_and_grasps_the_rest_once() -> 
     crossed = [_det(0, 0.30, 0.0, 0.0), _det(1, 0.30, 0.08, math.pi / 2)]
     assert rule_cover(crossed, RuleCosts()) == [("grasp", 0, 0), ("grasp", 1, 1)]
     assert ("group", 0, 1) not in rule_cover(dets, RuleCosts(), {frozenset((0, 1))})
+
+
+def test_the_ready_test_follows_the_grouping_predicate_a_group_stops_at() -> None:
+    staggered = [_det(0, 0.30, 0.0, 0.0), _det(1, 0.335, 0.032, 0.0)]  # 4.7 cm apart, 3.5 cm along
+    assert RuleCosts.for_predicate(GoalThresholds()) == RuleCosts()
+    assert rule_cover(staggered, RuleCosts()) == [("grasp", 0, 0), ("grasp", 1, 1)]
+    tight = RuleCosts.for_predicate(GoalThresholds(grouping_eps_m=0.04, grouping_delta_rad=math.radians(10)))
+    assert (tight.ready_dist_m, tight.ready_yaw_rad) == (0.04, math.radians(10))
+    assert rule_cover(staggered, tight) == [("group", 0, 1), ("grasp", 1, 1)]
 
 
 def test_every_object_is_covered_exactly_once_at_least_cost_on_random_scenes() -> None:

@@ -23,7 +23,7 @@ from typing import Protocol
 import numpy as np
 
 from upp.clean.plan import Plan, PlanContext, PlanObject, Step, validate_plan
-from upp.sim.config import PromptSamplerConfig
+from upp.sim.config import GoalThresholds, PromptSamplerConfig
 from upp.sim.geometry import yaw_diff_mod_pi
 from upp.sim.prompts import PromptSampler
 
@@ -76,6 +76,12 @@ class RuleCosts:
     ready_yaw_rad: float = math.radians(15.0)
     group_max_dist_m: float = 0.22
     group_max_yaw_rad: float = math.radians(60.0)
+
+    @classmethod
+    def for_predicate(cls, thresholds: GoalThresholds) -> RuleCosts:
+        """The default costs with the ready test set to ``thresholds``' grouping predicate (the
+        one a Group stops at), so that a tighter predicate tightens both together."""
+        return cls(ready_dist_m=thresholds.grouping_eps_m, ready_yaw_rad=thresholds.grouping_delta_rad)
 
 
 def pair_option(

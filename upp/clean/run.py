@@ -21,7 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from upp.clean.env import CleanEnv
 from upp.clean.episode import CleaningEpisode, EpisodeConfig
-from upp.clean.planners import OraclePlanner, Planner, VLMLikePlanner
+from upp.clean.planners import OraclePlanner, Planner, RuleCosts, VLMLikePlanner
 from upp.clean.primitives import ExpertPusher, Pusher
 from upp.clean.report import markdown, summarize
 from upp.clean.vlm import VLMConfig, VLMPlanner
@@ -34,19 +34,21 @@ log = logging.getLogger(__name__)
 PLANNERS = ("oracle", "vlm_like", "vlm")
 
 
-def make_planner(name: str, vlm: VLMConfig) -> Planner:
-    """``oracle``, ``vlm_like``, or ``vlm`` (the oracle when no server is configured: a warning)."""
+def make_planner(name: str, vlm: VLMConfig, costs: RuleCosts | None = None) -> Planner:
+    """``oracle``, ``vlm_like``, or ``vlm`` (the oracle when no server is configured: a warning);
+    ``costs``: the rule-based planners' (and the VLM's fallback's) costs, default ``RuleCosts()``."""
+    costs = costs or RuleCosts()
     if name == "oracle":
-        return OraclePlanner()
+        return OraclePlanner(costs)
     if name == "vlm_like":
-        return VLMLikePlanner()
+        return VLMLikePlanner(costs)
     if name == "vlm":
         if not vlm.resolved().base_url:
             log.warning(
                 "no VLM server configured (vlm.base_url / UPP_VLM_BASE_URL): planning with the oracle"
             )
-            return OraclePlanner()
-        return VLMPlanner(vlm, fallback=OraclePlanner())
+            return OraclePlanner(costs)
+        return VLMPlanner(vlm, fallback=OraclePlanner(costs))
     raise ValueError(f"planner must be one of {list(PLANNERS)}, got {name!r}")
 
 
@@ -94,7 +96,8 @@ def run_cleaning(cfg: DictConfig) -> dict[str, Any]:
                     if kind == "policy"
                     else ExpertPusher(int(cfg.noise_seed))
                 )
-            planner = make_planner(cond["planner"], vlm)
+            # A pair counts as ready (one grasp) by the same predicate a Group stops at.
+            planner = make_planner(cond["planner"], vlm, RuleCosts.for_predicate(env_config.thresholds))
             header = {
                 "suite": suite.name,
                 "condition": name,

@@ -73,6 +73,24 @@ def test_two_aligned_blocks_rank_a_two_object_grasp_first_between_them(evaluator
     assert best.opening_m >= 0.07 + GraspabilityConfig().clearance_m  # both 30 mm blocks and the gap fit
 
 
+@pytest.mark.parametrize("theta", [0.3, 1.2])
+def test_a_staggered_pair_is_grasped_at_its_middle_not_near_an_end(theta: float) -> None:
+    # Side by side (gap 1.5 cm), one block 4 cm further along its length than the other: the blurred
+    # score is flat over most of the pair, its maxima lie anywhere (the plain ranking took grasps
+    # 4-6 cm from the middle, where physics turns a block out of the jaw); centred, the grasp is at
+    # the midpoint of the two centres, each block held 2 cm from its own centre.
+    ax, perp = np.array([math.cos(theta), math.sin(theta)]), np.array([-math.sin(theta), math.cos(theta)])
+    a = np.array([0.30, 0.0])
+    b = a + 0.045 * perp + 0.04 * ax
+    height, labels = block_height_map(GRID, [(*a, theta, *BLOCK), (*b, theta, *BLOCK)])
+    best = candidates_for_target(GraspEvaluator(GRID).evaluate(height, labels), 0)[0]
+    assert best.labels == (0, 1)
+    assert np.linalg.norm(np.array([best.x_m, best.y_m]) - (a + b) / 2) < 2.5 * GRID.res_m
+    assert _angle_err(best.angle_rad, theta + math.pi / 2) <= 3 * HALF_STEP + 1e-9
+    plain = GraspEvaluator(GRID, config=GraspabilityConfig(centre_on_objects=False)).evaluate(height, labels)
+    assert plain[0].labels == (0, 1)  # the same objects, wherever its maximum fell
+
+
 def test_crossed_or_distant_blocks_give_no_multi_object_grasp(evaluator) -> None:
     crossed = [(0.30, 0.0, 0.0, *BLOCK), (0.30, 0.09, math.pi / 2, *BLOCK)]
     distant = [

@@ -116,6 +116,8 @@ class GraspabilityConfig:
     - ``min_label_cells``: cells of an object inside the contact region for it to count;
       ``max_object_extent_m``: an object cut across its short side spans at most this along the
       opening axis; ``clearance_m``: the objects must fit the opening less this.
+    - ``centre_on_objects``: move each candidate (with a label map) to the centre of the objects
+      it spans, where that grasp is feasible and spans the same objects.
     """
 
     openings_m: tuple[float, ...] = (0.050, 0.080, 0.105)
@@ -130,6 +132,7 @@ class GraspabilityConfig:
     max_object_extent_m: float = 0.042
     clearance_m: float = 0.006
     max_candidates: int = 20
+    centre_on_objects: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "openings_m", tuple(float(w) for w in self.openings_m))
@@ -268,25 +271,81 @@ class GraspEvaluator:
         return out
 
     def evaluate(self, height_m: np.ndarray, labels: np.ndarray | None = None) -> list[GraspCandidate]:
-        """Candidates best first: by objects spanned (with a label map), then by score, after NMS."""
-        self._check(height_m, labels)
+        """Candidates best first: by objects spanned (with a label map), then by score, after NMS.
+        With a label map and ``centre_on_objects``, each candidate moves to the centre of the
+        objects it spans when the jaw there is feasible and spans the same objects."""
         cfg = self.config
         border = math.ceil(cfg.border_m / self.grid.res_m)
+        h = self._check(height_m, labels)
+        centres = _label_centres(labels, self.grid) if labels is not None else {}
         raw: list[GraspCandidate] = []
         for (w, k), (g, t) in self.score_maps(height_m).items():
             for i, j in _local_maxima(g, cfg.score_min, border):
-                x, y = self.grid.cell_xy(i, j)
-                cand = GraspCandidate(
-                    float(x), float(y), float(self.angles[k]), w, float(g[i, j]), float(t[i, j])
-                )
+                i, j = int(i), int(j)
+                spanned: tuple[int, ...] = ()
+                centred = False
                 if labels is not None:
-                    spanned = self.spanned_objects(labels, int(i), int(j), w, k)
+                    spanned = self.spanned_objects(labels, i, j, w, k)
                     if not spanned:  # infeasible, or no object at all (the parked gripper, say)
                         continue
-                    cand = GraspCandidate(**{**cand.__dict__, "labels": spanned})
-                raw.append(cand)
-        raw.sort(key=lambda c: (-c.n_objects, -c.score, -c.fill))
-        return self._nms(raw)
+                    if cfg.centre_on_objects:
+                        i, j, k, centred = self._centred_cell(h, labels, centres, i, j, w, k, spanned, border)
+                x, y = self.grid.cell_xy(i, j)
+                cand = GraspCandidate(
+                    float(x), float(y), float(self.angles[k]), w, float(g[i, j]), float(t[i, j]), spanned
+                )
+                raw.append((centred, cand))
+        # More objects first; then a grasp centred on its objects before one off their centre.
+        raw.sort(key=lambda e: (-e[1].n_objects, not e[0], -e[1].score, -e[1].fill))
+        return self._nms([c for _, c in raw])
+
+    def _centred_cell(
+        self,
+        height_m: np.ndarray,
+        labels: np.ndarray,
+        centres: dict[int, np.ndarray],
+        i: int,
+        j: int,
+        opening_m: float,
+        k: int,
+        spanned: tuple[int, ...],
+        border: int,
+    ) -> tuple[int, int, int, bool]:
+        """``(i, j, k, True)`` with the cell (and angle index: this one or a neighbour) of the
+        grasp centred on ``spanned`` (the midpoint of their centres' extents along and across the
+        opening axis) when the jaw there is feasible and spans the same objects (or the candidate
+        already is there, within a cell); else the candidate's own ``(i, j, k, False)``. G is flat
+        over a wide feasible area, so its maxima fall anywhere on it, often near the objects' ends,
+        where a grasp of two staggered blocks lets one turn out of the jaw (docs/cleaning.md)."""
+        n_i, n_j = self.grid.shape
+        here = self.grid.cell_xy(i, j)
+        n = len(self.angles)
+        for kk in (k, (k - 1) % n, (k + 1) % n):
+            angle = float(self.angles[kk])
+            axes = np.array([[math.cos(angle), math.sin(angle)], [-math.sin(angle), math.cos(angle)]])
+            proj = np.array([axes @ (centres[v] - here) for v in spanned])  # (n, 2): along a, along b
+            target = here + ((proj.min(axis=0) + proj.max(axis=0)) / 2) @ axes
+            ci, cj = (int(v) for v in self.grid.cell_of(target))
+            if kk == k and max(abs(ci - i), abs(cj - j)) <= 1:
+                return i, j, k, True
+            if (
+                border <= ci < n_i - border
+                and border <= cj < n_j - border
+                and self._feasible_at(height_m, ci, cj, opening_m, kk)
+                and self.spanned_objects(labels, ci, cj, opening_m, kk) == spanned
+            ):
+                return ci, cj, kk, True
+        return i, j, k, False
+
+    def _feasible_at(self, height_m: np.ndarray, i: int, j: int, opening_m: float, k: int) -> bool:
+        """The fill and collision tests of :meth:`score_maps` at one cell."""
+        jaw, cfg = self.jaw, self.config
+        h_t, h_c = self.kernels[(opening_m, k)]
+        half = h_t.shape[0] // 2
+        window = np.pad(height_m, half)[i : i + 2 * half + 1, j : j + 2 * half + 1]
+        fill = float(((window > jaw.tip_level_m + jaw.insertion_m) * h_t).sum())
+        collision = float(((window > jaw.tip_level_m) * h_c).sum())
+        return fill >= cfg.fill_min and collision <= cfg.collision_max
 
     def spanned_objects(
         self, labels: np.ndarray, i: int, j: int, opening_m: float, k: int
@@ -330,6 +389,16 @@ class GraspEvaluator:
                 if len(kept) >= cfg.max_candidates:
                     break
         return kept
+
+
+def _label_centres(labels: np.ndarray, grid: TopGrid) -> dict[int, np.ndarray]:
+    """Each object's footprint centre (x, y) in m, from the label map."""
+    lab = np.asarray(labels)
+    out = {}
+    for v in np.unique(lab[lab != NO_LABEL]):
+        ii, jj = np.nonzero(lab == v)
+        out[int(v)] = grid.cell_xy(ii.mean(), jj.mean())
+    return out
 
 
 def candidates_for_target(candidates: list[GraspCandidate], target: int) -> list[GraspCandidate]:

@@ -27,9 +27,10 @@ noise_seed: 0
 videos_per_condition: 1
 output_dir: ${paths.output_dir}
 # How an episode runs (upp.clean.episode.EpisodeConfig); the suite's conditions set loop / grasp_only.
+# max_retries: repeats of a failed Group / Grasp in closed loop (chosen on development seeds: docs/cleaning.md).
 episode:
   max_primitives: 12
-  max_retries: 1
+  max_retries: 2
   group_max_ticks: 200
   grid_res_m: 0.0025
 # The VLM planner (upp.clean.vlm.VLMConfig): empty base_url / model / api_key come from

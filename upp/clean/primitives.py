@@ -4,7 +4,7 @@
   still on the table (label, top-face centre projected to a pixel, planar pose); the top-down
   height and label maps for the graspability.
 - :class:`Pusher` / :func:`run_group`: ``Group(t1, t2)`` runs the pushing policy (any policy
-  :func:`upp.runtime.loading.load_policy_file` loads; the shipped ``cpu_x5_ft`` by default) with a
+  :func:`upp.runtime.loading.load_policy_file` loads; the shipped ``cpu_tf2`` by default) with a
   grouping prompt u1 = point(t1), u2 = point(t2) on the current image, through the runtime's
   receding-horizon controller and motion guard, until the grouping predicate holds or the time
   bound passes.

@@ -1,5 +1,5 @@
 # Root config of `upp-clean` (also `python -m upp.clean`): table cleaning, the paper's fourth experiment.
-#   python -m upp.clean                                        # the cleaning suite, shipped cpu_x5_ft, 50 trials per condition
+#   python -m upp.clean                                        # the cleaning suite, shipped cpu_tf2, 50 trials per condition
 #   python -m upp.clean suite.trials=5 'suite.only=[oracle_closed,grasp_only]'
 #   python -m upp.clean 'suite.only=[vlm_closed]' vlm.base_url=http://localhost:8000/v1 vlm.model=Qwen/Qwen3-VL-8B-Instruct
 defaults:
@@ -18,7 +18,7 @@ hydra:
       Graspability), per condition of the suite: JSON + Markdown (completion, objects per grasp, Wilson
       intervals), episode records (resumable) and videos with the plan and prompts drawn.
 # The pushing policy Group runs: a .ckpt, an exported .pt, or a shipped policy by name.
-policy: cpu_x5_ft
+policy: cpu_tf2
 device: cpu
 torch_threads: 1
 # Seed of the policy's sampling noise (each Group draws its own stream from it).

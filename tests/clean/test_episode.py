@@ -72,6 +72,17 @@ def test_a_failed_group_is_retried_once_then_the_pair_is_grasped_singly(
     assert rec["plans"][-1]["plan"] == [{"op": "grasp", "target": 0}]  # the last object alone
 
 
+def test_a_retried_group_pushes_the_other_object_when_roles_swap(env: CleanEnv, pusher: Pusher) -> None:
+    # The same failing pair: with retry_swaps_roles the second try pushes object 1 toward object 0,
+    # the third object 0 again; the tries count per pair, so the pair is still given up after them.
+    scene = make_scene([(0.32, -0.08, 0.0), (0.32, 0.02, 0.15)])
+    cfg = EpisodeConfig(loop="closed", max_retries=2, retry_swaps_roles=True, group_max_ticks=2)
+    rec = CleaningEpisode(env, OraclePlanner(), pusher, cfg).run(0, scene=scene)
+    groups = [s for s in rec["steps"] if s["op"] == "group"]
+    assert [g["labels"] for g in groups] == [[0, 1], [1, 0], [0, 1]]
+    assert [g["try"] for g in groups] == [1, 2, 3] and rec["success"] and rec["pushes"] == 3
+
+
 def test_the_grasp_only_baseline_never_pushes(env: CleanEnv) -> None:
     scene = make_scene([(0.32, -0.08, 0.0), (0.32, 0.02, 0.15)])
     rec = CleaningEpisode(env, OraclePlanner(), None, EpisodeConfig(grasp_only=True)).run(0, scene=scene)

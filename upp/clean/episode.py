@@ -4,7 +4,9 @@ Open loop (the paper): one plan from the first image, its steps executed in orde
 image's points; a step whose target has gone (picked along with another) is dropped; nothing is
 retried. Closed loop (beyond the paper): after every primitive the table is observed again and the
 remaining objects are replanned; a failed Group or Grasp may come back in the new plan, at most
-``max_retries`` more times (then the pair is no longer grouped, the object no longer grasped).
+``max_retries`` more times (then the pair is no longer grouped, the object no longer grasped). With
+``retry_swaps_roles`` a retried Group pushes the other object of the pair toward the first (the
+prompt's two points exchanged): a push that failed one way is not repeated as it was.
 The grasp-only baseline replaces every plan by single grasps (no Group).
 
 Plan ids are the planner's; each step's targets are mapped to objects through the segmentation at
@@ -40,13 +42,15 @@ LOOPS = ("closed", "open")
 class EpisodeConfig:
     """How an episode runs: ``loop`` (closed / open), ``grasp_only`` (the no-Group baseline),
     ``max_primitives`` (the episode's budget of Group + Grasp executions), ``max_retries`` (closed
-    loop: repeats of a failed step), ``group_max_ticks`` (a Group's time bound, 10 Hz ticks), the
+    loop: repeats of a failed step), ``retry_swaps_roles`` (closed loop: each retry of a Group
+    exchanges which object is pushed and which is the target), ``group_max_ticks`` (a Group's time bound, 10 Hz ticks), the
     height-map grid (``grid_x_m``, ``grid_y_m``, ``grid_res_m``) and the planner's point format."""
 
     loop: str = "closed"
     grasp_only: bool = False
     max_primitives: int = 12
     max_retries: int = 1
+    retry_swaps_roles: bool = False
     group_max_ticks: int = 300
     grid_x_m: tuple[float, float] = (0.10, 0.50)
     grid_y_m: tuple[float, float] = (-0.36, 0.33)
@@ -182,7 +186,10 @@ class CleaningEpisode:
             if not remaining or not pending:
                 break
             op, labels, points = pending.pop(0)
-            key = (op, labels)
+            # A Group's tries count per pair, whichever object the plan pushes.
+            key = (op, frozenset(labels)) if op == "group" else (op, labels)
+            if op == "group" and cfg.retry_swaps_roles and attempts[key] % 2 == 1:
+                labels, points = labels[::-1], points[::-1]
             attempts[key] += 1
             video.status = f"{op} {list(labels)} (try {attempts[key]})"
             step = self._execute(op, labels, points, obs, video)

@@ -31,6 +31,8 @@ output_dir: ${paths.output_dir}
 episode:
   max_primitives: 12
   max_retries: 2
+  # Each retry of a failed Group pushes the other object of the pair (measured on development seeds).
+  retry_swaps_roles: false
   group_max_ticks: 200
   grid_res_m: 0.0025
 # The VLM planner (upp.clean.vlm.VLMConfig): empty base_url / model / api_key come from

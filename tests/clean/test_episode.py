@@ -45,6 +45,9 @@ def test_open_loop_drops_the_step_whose_target_went_with_a_multi_object_grasp(en
 class _NoPush:
     """Stands in for the pusher where a test's plans hold no Group (never called)."""
 
+    def begin_episode(self, seed: int) -> None:
+        pass
+
     def reset(self, *_):  # pragma: no cover - a Group here would be a test bug
         raise AssertionError("no Group expected")
 
@@ -81,6 +84,19 @@ def test_a_retried_group_pushes_the_other_object_when_roles_swap(env: CleanEnv, 
     groups = [s for s in rec["steps"] if s["op"] == "group"]
     assert [g["labels"] for g in groups] == [[0, 1], [1, 0], [0, 1]]
     assert [g["try"] for g in groups] == [1, 2, 3] and rec["success"] and rec["pushes"] == 3
+
+
+def test_an_episode_meets_the_same_noise_whatever_ran_before_it(env: CleanEnv, pusher: Pusher) -> None:
+    # The policy's sampling noise is seeded per (noise seed, scene seed, Group): scene 7 alone and
+    # scene 7 after scene 3 give the same pushes (a resumed run reproduces an uninterrupted one).
+    runner = CleaningEpisode(env, OraclePlanner(), pusher, EpisodeConfig(max_primitives=2, group_max_ticks=15))
+
+    def pushes(rec: dict) -> list:
+        return [(s["labels"], s["ticks"], s["errors"]) for s in rec["steps"] if s["op"] == "group"]
+
+    first = pushes(runner.run(7))
+    runner.run(3)
+    assert first and pushes(runner.run(7)) == first
 
 
 def test_the_grasp_only_baseline_never_pushes(env: CleanEnv) -> None:

@@ -172,6 +172,15 @@ def test_the_ready_test_follows_the_grouping_predicate_a_group_stops_at() -> Non
     assert rule_cover(staggered, tight) == [("group", 0, 1), ("grasp", 1, 1)]
 
 
+def test_a_pair_one_grasp_spans_is_grasped_not_pushed() -> None:
+    # 6 cm apart, aligned: outside the predicate's 5 cm, so the rules would push, but the grasp
+    # evaluator's candidate spans both (ready_by_grasp).
+    near = [_det(0, 0.30, 0.0, 0.0), _det(1, 0.30, 0.06, 0.0)]
+    assert rule_cover(near, RuleCosts()) == [("group", 0, 1), ("grasp", 1, 1)]
+    both = {frozenset((0, 1))}
+    assert rule_cover(near, RuleCosts(), graspable=both) == [("grasp", 0, 0), ("grasp", 1, 1)]
+
+
 def test_every_object_is_covered_exactly_once_at_least_cost_on_random_scenes() -> None:
     rng = np.random.default_rng(0)
     costs = RuleCosts()

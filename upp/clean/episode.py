@@ -6,7 +6,9 @@ retried. Closed loop (beyond the paper): after every primitive the table is obse
 remaining objects are replanned; a failed Group or Grasp may come back in the new plan, at most
 ``max_retries`` more times (then the pair is no longer grouped, the object no longer grasped). With
 ``retry_swaps_roles`` a retried Group pushes the other object of the pair toward the first (the
-prompt's two points exchanged): a push that failed one way is not repeated as it was.
+prompt's two points exchanged): a push that failed one way is not repeated as it was. With
+``ready_by_grasp`` a pair counts as ready (grasped, not pushed) also when the grasp evaluator
+already has a candidate spanning both, not only when the grouping predicate holds.
 The grasp-only baseline replaces every plan by single grasps (no Group).
 
 Plan ids are the planner's; each step's targets are mapped to objects through the segmentation at
@@ -20,6 +22,7 @@ import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
+from itertools import combinations
 from typing import Any
 
 import numpy as np
@@ -43,7 +46,8 @@ class EpisodeConfig:
     """How an episode runs: ``loop`` (closed / open), ``grasp_only`` (the no-Group baseline),
     ``max_primitives`` (the episode's budget of Group + Grasp executions), ``max_retries`` (closed
     loop: repeats of a failed step), ``retry_swaps_roles`` (closed loop: each retry of a Group
-    exchanges which object is pushed and which is the target), ``group_max_ticks`` (a Group's time bound, 10 Hz ticks), the
+    exchanges which object is pushed and which is the target), ``ready_by_grasp`` (a pair that one
+    grasp candidate spans is grasped, not pushed), ``group_max_ticks`` (a Group's time bound, 10 Hz ticks), the
     height-map grid (``grid_x_m``, ``grid_y_m``, ``grid_res_m``) and the planner's point format."""
 
     loop: str = "closed"
@@ -51,6 +55,7 @@ class EpisodeConfig:
     max_primitives: int = 12
     max_retries: int = 1
     retry_swaps_roles: bool = False
+    ready_by_grasp: bool = False
     group_max_ticks: int = 300
     grid_x_m: tuple[float, float] = (0.10, 0.50)
     grid_y_m: tuple[float, float] = (-0.36, 0.33)
@@ -111,13 +116,26 @@ class CleaningEpisode:
         jaw = JawGeometry(stroke_m=env.clean.stroke_m, tip_level_m=env.clean.grasp_tip_z_m)
         self.evaluator = GraspEvaluator(self.grid, jaw=jaw)
         self.sampler = sampler or CleaningSampler(env.config)
+        self._cands: tuple[Observation, list[GraspCandidate]] | None = None
 
     # -------------------------------------------------------------------------------- pieces
     def _observe(self) -> Observation:
         return observe(self.env, self.grid, self.config.point_format)
 
+    def _candidates(self, obs: Observation) -> list[GraspCandidate]:
+        """The grasp evaluator's candidates on ``obs`` (computed once per observation)."""
+        if self._cands is None or self._cands[0] is not obs:
+            self._cands = (obs, self.evaluator.evaluate(obs.height_m, obs.labels))
+        return self._cands[1]
+
     def _plan(self, obs: Observation, forbidden: set[frozenset[int]], rng: np.random.Generator) -> Plan:
-        inp = PlannerInput(obs.image, obs.segmentation, obs.detections, obs.context, forbidden, rng)
+        graspable: set[frozenset[int]] = set()
+        if self.config.ready_by_grasp and not self.config.grasp_only:
+            for cand in self._candidates(obs):
+                graspable.update(frozenset(p) for p in combinations(cand.labels, 2))
+        inp = PlannerInput(
+            obs.image, obs.segmentation, obs.detections, obs.context, forbidden, rng, graspable
+        )
         plan = self.planner.plan(inp)
         return grasp_only(plan) if self.config.grasp_only else plan
 
@@ -137,6 +155,8 @@ class CleaningEpisode:
         t0 = time.perf_counter()
         scene = scene if scene is not None else self.sampler.sample(seed)
         env.reset(seed=seed, options={"scene": scene})
+        if self.pusher is not None:
+            self.pusher.begin_episode(seed)
         writer = EpisodeVideoWriter(video_path) if video_path else None
         video = _Video(env, writer)
         env.frame_hook = video.frame if writer is not None else None
@@ -233,4 +253,4 @@ class CleaningEpisode:
         def on_candidate(cand: GraspCandidate | None) -> None:
             video.grasp_px = None if cand is None else jaw_line_px(cand, env.table_camera)
 
-        return run_grasp(env, self.evaluator, obs, labels[0], on_candidate)
+        return run_grasp(env, self.evaluator, obs, labels[0], on_candidate, self._candidates(obs))

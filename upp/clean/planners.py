@@ -43,7 +43,9 @@ class Detection:
 class PlannerInput:
     """What a planner gets: the table image (H, W, 3) uint8, the segmentation (H, W) int16 (the
     VLM-like clicks sample it; a VLM ignores it), the detections, the plan context, and the
-    object pairs that must not be grouped again (their grouping failed too often)."""
+    object pairs that must not be grouped again (their grouping failed too often), and the pairs
+    that one grasp already takes together (a multi-object grasp candidate spans both: they need no
+    push, whatever the grouping predicate says)."""
 
     image: np.ndarray
     segmentation: np.ndarray
@@ -51,6 +53,7 @@ class PlannerInput:
     context: PlanContext
     forbidden_groups: set[frozenset[int]] = field(default_factory=set)
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+    graspable_pairs: set[frozenset[int]] = field(default_factory=set)
 
 
 class Planner(Protocol):
@@ -85,12 +88,13 @@ class RuleCosts:
 
 
 def pair_option(
-    a: Detection, b: Detection, costs: RuleCosts
+    a: Detection, b: Detection, costs: RuleCosts, graspable: bool = False
 ) -> tuple[float, list[tuple[str, int, int]]] | None:
-    """(cost, steps) of clearing the pair ``a, b`` together, or None when it is not worth it."""
+    """(cost, steps) of clearing the pair ``a, b`` together, or None when it is not worth it.
+    ``graspable``: a grasp candidate already spans both (ready, whatever the thresholds say)."""
     d = math.dist(a.pose[:2], b.pose[:2])
     dyaw = float(yaw_diff_mod_pi(a.pose[2], b.pose[2]))
-    if d <= costs.ready_dist_m and dyaw <= costs.ready_yaw_rad:
+    if graspable or (d <= costs.ready_dist_m and dyaw <= costs.ready_yaw_rad):
         # One grasp takes both; the second step is dropped when its target has gone with the first.
         return costs.grasp, [("grasp", a.label, a.label), ("grasp", b.label, b.label)]
     if d > costs.group_max_dist_m or dyaw > costs.group_max_yaw_rad:
@@ -102,11 +106,15 @@ def pair_option(
 
 
 def rule_cover(
-    dets: list[Detection], costs: RuleCosts, forbidden: set[frozenset[int]] = frozenset()
+    dets: list[Detection],
+    costs: RuleCosts,
+    forbidden: set[frozenset[int]] = frozenset(),
+    graspable: set[frozenset[int]] = frozenset(),
 ) -> list[tuple[str, int, int]]:
     """The cheapest cover of all objects by singles and pairs (each object exactly once), by
     dynamic programming over subsets; steps as (op, label, label), ready pairs and singles
-    first, pushes last (the push then meets the fewest other objects)."""
+    first, pushes last (the push then meets the fewest other objects). Pairs in ``graspable``
+    are ready (one grasp takes both)."""
     n = len(dets)
     full = (1 << n) - 1
     best: list[tuple[float, list[list[tuple[str, int, int]]]] | None] = [None] * (1 << n)
@@ -117,9 +125,10 @@ def rule_cover(
         i = next(k for k in range(n) if not mask >> k & 1)  # the lowest uncovered object
         options = [((1 << i), costs.grasp, [("grasp", dets[i].label, dets[i].label)])]
         for j in range(i + 1, n):
-            if mask >> j & 1 or frozenset((dets[i].label, dets[j].label)) in forbidden:
+            pair = frozenset((dets[i].label, dets[j].label))
+            if mask >> j & 1 or (pair in forbidden and pair not in graspable):
                 continue
-            opt = pair_option(dets[i], dets[j], costs)
+            opt = pair_option(dets[i], dets[j], costs, pair in graspable)
             if opt is not None:
                 options.append(((1 << i) | (1 << j), *opt))
         for bits, cost, steps in options:
@@ -141,7 +150,7 @@ def _plan_from_rules(
     objects = tuple(PlanObject(ids[d.label], points[d.label]) for d in dets)
     steps = tuple(
         Step("group", (ids[a], ids[b])) if op == "group" else Step("grasp", (ids[a],))
-        for op, a, b in rule_cover(dets, costs, inp.forbidden_groups)
+        for op, a, b in rule_cover(dets, costs, inp.forbidden_groups, inp.graspable_pairs)
     )
     reasoning = "rule-based cover: ready pairs and singles grasped, near aligned pairs grouped"
     if not objects:

@@ -124,6 +124,25 @@ def label_at(
     return int(window[k]) if d2[k] <= r * r else None
 
 
+class GroupNoise:
+    """Seeds of the Groups' sampling noise: the k-th Group of the episode of scene ``seed`` draws
+    ``(noise_seed, seed, k)``, whatever ran before it, so that an episode's outcome does not depend on
+    the episodes before it (a resumed run reproduces an uninterrupted one, and two conditions meet the
+    same noise on the same scene until their plans differ)."""
+
+    def __init__(self) -> None:
+        self.episode_seed = 0
+        self.k = 0
+
+    def begin_episode(self, seed: int) -> None:
+        self.episode_seed, self.k = int(seed), 0
+
+    def next_seed(self, noise_seed: int, salt: int) -> int:
+        seq = np.random.SeedSequence([int(noise_seed), self.episode_seed, self.k, salt])
+        self.k += 1
+        return int(seq.generate_state(1)[0])
+
+
 class Pusher:
     """The pushing policy behind the runtime's controller and motion guard, one command stream."""
 
@@ -137,14 +156,17 @@ class Pusher:
         self.policy = policy
         self.controller = policy.controller(1, "cpu", guard or GuardConfig())
         self.noise_seed = noise_seed
-        self._episode = 0
+        self._streams = GroupNoise()
         self.needs_images = any(k in keys.CAMERAS for k in policy.observation_keys)
+
+    def begin_episode(self, seed: int) -> None:
+        """A new cleaning episode (scene ``seed``): its Groups draw the streams of that episode."""
+        self._streams.begin_episode(seed)
 
     def reset(self, prompt: Prompt, env: CleanEnv) -> None:
         """A new Group on ``env`` (its task already resolved from ``prompt``)."""
         goal = {keys.GOAL: env_tensor(keys.GOAL, prompt.goal_vector().astype(np.float32))}
-        seed = None if self.noise_seed is None else self.noise_seed * 100_003 + self._episode
-        self._episode += 1
+        seed = None if self.noise_seed is None else self._streams.next_seed(self.noise_seed, 0x9A5)
         self.controller.reset(0, goal, noise_seed=seed)
 
     def guard_report(self) -> dict[str, int]:
@@ -170,16 +192,19 @@ class ExpertPusher:
 
     def __init__(self, noise_seed: int = 0) -> None:
         self.noise_seed = int(noise_seed)
-        self._episode = 0
+        self._streams = GroupNoise()
         self.controller = None
         self._expert = None
+
+    def begin_episode(self, seed: int) -> None:
+        """As :meth:`Pusher.begin_episode`."""
+        self._streams.begin_episode(seed)
 
     def reset(self, prompt: Prompt, env: CleanEnv) -> None:
         from upp.sim.experts import make_expert
         from upp.sim.experts.rollout import planar_state
 
-        rng = np.random.default_rng(np.random.SeedSequence([self.noise_seed, self._episode, 0x6E0]))
-        self._episode += 1
+        rng = np.random.default_rng(self._streams.next_seed(self.noise_seed, 0x6E0))
         self._expert = make_expert("grouping", env.config, rng=rng)
         self._expert.reset(planar_state(env, env.ee_pose(), env.object_poses()), env.task)
 
@@ -228,9 +253,17 @@ def run_group(
     }
 
 
-def best_grasp(evaluator: GraspEvaluator, obs: Observation, target: int) -> GraspCandidate | None:
-    """The best multi-object candidate that contains ``target`` on the observation's maps."""
-    cands = candidates_for_target(evaluator.evaluate(obs.height_m, obs.labels), target)
+def best_grasp(
+    evaluator: GraspEvaluator,
+    obs: Observation,
+    target: int,
+    candidates: list[GraspCandidate] | None = None,
+) -> GraspCandidate | None:
+    """The best multi-object candidate that contains ``target`` on the observation's maps
+    (``candidates``: the evaluator's candidates on those maps, when already computed)."""
+    if candidates is None:
+        candidates = evaluator.evaluate(obs.height_m, obs.labels)
+    cands = candidates_for_target(candidates, target)
     return cands[0] if cands else None
 
 
@@ -240,11 +273,12 @@ def run_grasp(
     obs: Observation,
     target: int,
     on_candidate: Callable[[GraspCandidate | None], None] | None = None,
+    candidates: list[GraspCandidate] | None = None,
 ) -> dict[str, Any]:
     """``Grasp``: the best candidate containing ``target``, executed. A record: whether a grasp
     was attempted, the candidate, the labels delivered. ``on_candidate`` sees the candidate before
-    the motion and None after it (a video overlay)."""
-    cand = best_grasp(evaluator, obs, target)
+    the motion and None after it (a video overlay); ``candidates`` as in :func:`best_grasp`."""
+    cand = best_grasp(evaluator, obs, target, candidates)
     if cand is None:
         return {
             "attempted": False,

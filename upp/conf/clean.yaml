@@ -33,6 +33,8 @@ episode:
   max_retries: 2
   # Each retry of a failed Group pushes the other object of the pair (measured on development seeds).
   retry_swaps_roles: false
+  # A pair one grasp candidate already spans is grasped, not pushed (measured on development seeds).
+  ready_by_grasp: false
   group_max_ticks: 200
   grid_res_m: 0.0025
 # The VLM planner (upp.clean.vlm.VLMConfig): empty base_url / model / api_key come from

@@ -148,19 +148,3 @@ def test_bad_inputs_are_refused_with_the_value() -> None:
     bad[0, 0] = np.nan
     with pytest.raises(ValueError, match="non-finite"):
         ev.evaluate(bad)
-
-
-@pytest.mark.parametrize("gap_m", [0.0, 0.01])
-def test_blocks_end_to_end_are_not_grasped_together_at_their_junction(gap_m: float) -> None:
-    # Two collinear blocks end to end: a jaw across their junction spans both within the stroke,
-    # but holds each 6 cm off its centre, where they turn out and fall (seen in cleaning episodes);
-    # max_offcentre_m refuses it, and each block keeps its own centred single grasp.
-    boxes = [(0.24, 0.0, 0.0, *BLOCK), (0.36 + gap_m, 0.0, 0.0, *BLOCK)]
-    height, labels = block_height_map(GRID, boxes)
-    loose = GraspEvaluator(GRID, config=GraspabilityConfig(max_offcentre_m=1.0)).evaluate(height, labels)
-    assert loose[0].labels == (0, 1)  # what the limit removes
-    cands = GraspEvaluator(GRID).evaluate(height, labels)
-    assert all(c.n_objects == 1 for c in cands)
-    for label, (x, y, *_rest) in enumerate(boxes):
-        best = candidates_for_target(cands, label)[0]
-        assert math.hypot(best.x_m - x, best.y_m - y) < 2.5 * GRID.res_m

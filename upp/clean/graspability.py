@@ -115,11 +115,7 @@ class GraspabilityConfig:
       candidates this close to the map border are dropped.
     - ``min_label_cells``: cells of an object inside the contact region for it to count;
       ``max_object_extent_m``: an object cut across its short side spans at most this along the
-      opening axis; ``clearance_m``: the objects must fit the opening less this;
-      ``max_offcentre_m``: in a multi-object grasp each spanned object's footprint centre lies
-      within this of the grasp line (across the opening axis, i.e. along the block's long side): a
-      jaw that grips blocks near their ends lets them turn out (two blocks end to end, gripped at
-      their junction, fall). Single-object grasps are not limited (a lone block off centre holds).
+      opening axis; ``clearance_m``: the objects must fit the opening less this.
     - ``centre_on_objects``: move each candidate (with a label map) to the centre of the objects
       it spans, where that grasp is feasible and spans the same objects.
     """
@@ -135,7 +131,6 @@ class GraspabilityConfig:
     min_label_cells: int = 4
     max_object_extent_m: float = 0.042
     clearance_m: float = 0.006
-    max_offcentre_m: float = 0.03
     max_candidates: int = 20
     centre_on_objects: bool = True
 
@@ -290,7 +285,7 @@ class GraspEvaluator:
                 spanned: tuple[int, ...] = ()
                 centred = False
                 if labels is not None:
-                    spanned = self.spanned_objects(labels, i, j, w, k, centres)
+                    spanned = self.spanned_objects(labels, i, j, w, k)
                     if not spanned:  # infeasible, or no object at all (the parked gripper, say)
                         continue
                     if cfg.centre_on_objects:
@@ -337,7 +332,7 @@ class GraspEvaluator:
                 border <= ci < n_i - border
                 and border <= cj < n_j - border
                 and self._feasible_at(height_m, ci, cj, opening_m, kk)
-                and self.spanned_objects(labels, ci, cj, opening_m, kk, centres) == spanned
+                and self.spanned_objects(labels, ci, cj, opening_m, kk) == spanned
             ):
                 return ci, cj, kk, True
         return i, j, k, False
@@ -353,18 +348,11 @@ class GraspEvaluator:
         return fill >= cfg.fill_min and collision <= cfg.collision_max
 
     def spanned_objects(
-        self,
-        labels: np.ndarray,
-        i: int,
-        j: int,
-        opening_m: float,
-        k: int,
-        centres: dict[int, np.ndarray] | None = None,
+        self, labels: np.ndarray, i: int, j: int, opening_m: float, k: int
     ) -> tuple[int, ...] | None:
         """Objects the contact region at cell (i, j) spans, or None when the multi-object grasp is
-        infeasible (an object not cut across its short side, the objects wider than the opening
-        less the clearance, or, with the objects' footprint ``centres``, one of them more than
-        ``max_offcentre_m`` off the grasp line)."""
+        infeasible (an object not cut across its short side, or the objects wider than the opening
+        less the clearance)."""
         cfg = self.config
         h_t = self.kernels[(opening_m, k)][0]
         half = h_t.shape[0] // 2
@@ -390,11 +378,6 @@ class GraspEvaluator:
             lo, hi = min(lo, float(along.min())), max(hi, float(along.max()))
         if len(kept) > 1 and (hi - lo + res) > opening_m - cfg.clearance_m:
             return None
-        if centres is not None and len(kept) > 1:
-            here = self.grid.cell_xy(i, j)
-            across = np.array([-math.sin(angle), math.cos(angle)])
-            if any(abs(float(across @ (centres[v] - here))) > cfg.max_offcentre_m for v in kept):
-                return None
         return tuple(kept)
 
     def _nms(self, ranked: list[GraspCandidate]) -> list[GraspCandidate]:

@@ -89,7 +89,9 @@ def test_a_retried_group_pushes_the_other_object_when_roles_swap(env: CleanEnv, 
 def test_an_episode_meets_the_same_noise_whatever_ran_before_it(env: CleanEnv, pusher: Pusher) -> None:
     # The policy's sampling noise is seeded per (noise seed, scene seed, Group): scene 7 alone and
     # scene 7 after scene 3 give the same pushes (a resumed run reproduces an uninterrupted one).
-    runner = CleaningEpisode(env, OraclePlanner(), pusher, EpisodeConfig(max_primitives=2, group_max_ticks=15))
+    runner = CleaningEpisode(
+        env, OraclePlanner(), pusher, EpisodeConfig(max_primitives=2, group_max_ticks=15)
+    )
 
     def pushes(rec: dict) -> list:
         return [(s["labels"], s["ticks"], s["errors"]) for s in rec["steps"] if s["op"] == "group"]

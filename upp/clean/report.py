@@ -17,10 +17,10 @@ PAPER = {"completion_rate": 0.50, "objects_per_grasp": 1.52, "trials": 10}
 BOOTSTRAP = 2000
 
 
-def _ratio_ci(delivered: np.ndarray, grasps: np.ndarray, seed: int = 0) -> tuple[float, float]:
-    """Percentile bootstrap (95 %) of sum(delivered) / sum(grasps) over episodes."""
+def _ratio_ci(delivered: np.ndarray, grasps: np.ndarray, seed: int = 0) -> tuple[float | None, float | None]:
+    """Percentile bootstrap (95 %) of sum(delivered) / sum(grasps) over episodes (None: no grasps)."""
     if grasps.sum() == 0:
-        return float("nan"), float("nan")
+        return None, None
     rng = np.random.default_rng(seed)
     idx = rng.integers(len(grasps), size=(BOOTSTRAP, len(grasps)))
     g = grasps[idx].sum(1)
@@ -45,14 +45,15 @@ def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, dict[str, Any]]
             "episodes": n,
             "completion_rate": rate.value,
             "completion_ci95": [rate.low, rate.high],
-            "objects_per_grasp": float(delivered.sum() / grasps.sum()) if grasps.sum() else float("nan"),
+            # Undefined ratios (no grasps, no pushes) are None (JSON null), never NaN.
+            "objects_per_grasp": float(delivered.sum() / grasps.sum()) if grasps.sum() else None,
             "objects_per_grasp_ci95": [low, high],
             "objects_delivered_per_episode": float(delivered.mean()),
             "grasps_per_episode": float(grasps.mean()),
             "pushes_per_episode": float(pushes.mean()),
             "groups_succeeded_per_push": float(sum(r["groups_succeeded"] for r in rs) / pushes.sum())
             if pushes.sum()
-            else float("nan"),
+            else None,
             "wall_s_per_episode": float(np.mean([r["wall_s"] for r in rs])),
             "sim_s_per_episode": float(np.mean([r["sim_s"] for r in rs])),
             "failures": dict(sorted(_failure_counts(rs).items())),
@@ -79,10 +80,18 @@ def markdown(summary: Mapping[str, Mapping[str, Any]], title: str = "Table clean
     for name, s in summary.items():
         lo, hi = s["completion_ci95"]
         glo, ghi = s["objects_per_grasp_ci95"]
+        per_grasp = (
+            "n/a"
+            if s["objects_per_grasp"] is None
+            else f"{s['objects_per_grasp']:.2f} [{glo:.2f}, {ghi:.2f}]"
+        )
+        per_push = (
+            "n/a" if s["groups_succeeded_per_push"] is None else f"{s['groups_succeeded_per_push']:.2f}"
+        )
         lines.append(
             f"| {name} | {100 * s['completion_rate']:.0f} [{100 * lo:.0f}, {100 * hi:.0f}] "
-            f"| {s['objects_per_grasp']:.2f} [{glo:.2f}, {ghi:.2f}] | {s['grasps_per_episode']:.2f} "
-            f"| {s['pushes_per_episode']:.2f} | {s['groups_succeeded_per_push']:.2f} | {s['wall_s_per_episode']:.1f} "
+            f"| {per_grasp} | {s['grasps_per_episode']:.2f} "
+            f"| {s['pushes_per_episode']:.2f} | {per_push} | {s['wall_s_per_episode']:.1f} "
             f"| {s['episodes']} |"
         )
     lines.append(

@@ -64,3 +64,35 @@ def test_the_height_map_from_the_depth_render_matches_the_true_blocks(env: Clean
         assert (a & b).sum() / (a | b).sum() > 0.75  # IoU of each footprint
     top = (true_l >= 0) & (labels == true_l)
     assert np.median(np.abs(height[top] - 0.03)) < 2e-3
+
+
+def test_a_camera_pusher_sees_the_same_cameras_at_its_own_image_size(env: CleanEnv) -> None:
+    # The rig renders at 240 x 320 for planning and the height map; a policy trained on 96 x 128
+    # frames gets its own renders of the same cameras (the full render, area-downsampled, agrees).
+    import cv2
+
+    from upp import keys
+    from upp.clean.primitives import Pusher
+    from upp.prompt import Prompt
+    from upp.runtime.loading import load_policy_file
+
+    env.reset(seed=0, options={"scene": make_scene([(0.30, -0.08, 0.0), (0.30, 0.06, 0.3)])})
+    full, small = env.observe(), env.observe_at((96, 128))
+    assert full[keys.IMAGE_TABLE].shape == (240, 320, 3) and small[keys.IMAGE_TABLE].shape == (96, 128, 3)
+    assert small[keys.IMAGE_WRIST].shape == (96, 128, 3)
+    shrunk = cv2.resize(full[keys.IMAGE_TABLE], (128, 96), interpolation=cv2.INTER_AREA).astype(float)
+    assert np.abs(shrunk - small[keys.IMAGE_TABLE]).mean() < 8.0  # same view, not another camera
+    assert np.abs(shrunk - small[keys.IMAGE_WRIST]).mean() > 8.0  # (the wrist camera differs)
+    assert np.array_equal(env.observe_at((240, 320))[keys.IMAGE_TABLE], full[keys.IMAGE_TABLE])
+    with pytest.raises(ValueError, match="image_hw"):
+        env.observe_at((0, 128))
+    # The shipped camera-only policy pushes on the rig through these renders.
+    pusher = Pusher(load_policy_file("cpu_tf2_cam"))
+    cam = env.table_camera
+    u1, u2 = (tuple(cam.project(np.array([0.30, y, 0.03]))) for y in (-0.08, 0.06))
+    prompt = Prompt("grouping", u1, u2, env.config.image_size)
+    env.begin_group(prompt, 5)
+    pusher.begin_episode(0)
+    pusher.reset(prompt, env)
+    action = pusher.act(env)
+    assert action.shape == env.action_space.shape and np.isfinite(action).all()

@@ -31,12 +31,14 @@ from dataclasses import dataclass, field, replace
 import mujoco
 import numpy as np
 
+from upp import keys
 from upp.prompt import Prompt
 from upp.sim.config import EnvConfig
 from upp.sim.env import PushEnv
 from upp.sim.geometry import wrap_angle
 from upp.sim.predicates import ObjectState
 from upp.sim.prompts import resolve_prompt
+from upp.sim.render import SceneRenderer
 from upp.sim.scene import FINGER_GEOMS, GRIPPER_BODY, SceneHandles, fmt, object_name, scene_xml
 from upp.sim.spec import SceneSpec, TaskSpec
 from upp.validate import as_float_tuple, check_positive
@@ -235,6 +237,8 @@ class CleanEnv(PushEnv):
         self.clean = clean or CleanConfig()
         self.frame_hook: Callable[[], None] | None = None
         self.sim_time_s = 0.0
+        # A renderer at a pushing policy's image size: ((H, W), the model it renders, renderer).
+        self._policy_view: tuple[tuple[int, int], mujoco.MjModel, SceneRenderer] | None = None
 
     # ------------------------------------------------------------------------------- model
     def _build_model(self, scene: SceneSpec) -> tuple[mujoco.MjModel, SceneHandles]:
@@ -313,6 +317,35 @@ class CleanEnv(PushEnv):
 
     def table_image(self) -> np.ndarray:
         return self._renderer.rgb(self._data, self._handles.table_camera)
+
+    def observe_at(self, image_hw: tuple[int, int]) -> dict[str, np.ndarray]:
+        """:meth:`observe` with both camera images rendered at ``image_hw`` (H, W): a pushing policy
+        trained on smaller frames sees its own resolution (the same cameras; their intrinsics scale
+        with the size), while planning and the height map keep the rig's full-size renders."""
+        hw = (int(image_hw[0]), int(image_hw[1]))
+        if hw == (self.config.image_height_px, self.config.image_width_px):
+            return self.observe()
+        if min(hw) < 1:
+            raise ValueError(f"image_hw must be positive (H, W), got {image_hw!r}")
+        self._require_scene()
+        view = self._policy_view
+        if view is None or view[0] != hw or view[1] is not self._model:
+            if view is not None:
+                view[2].close()
+            renderer = SceneRenderer(self._model, self._handles, hw[1], hw[0], self.config.render)
+            view = self._policy_view = (hw, self._model, renderer)
+        renderer = view[2]
+        return {
+            keys.IMAGE_TABLE: renderer.rgb(self._data, self._handles.table_camera),
+            keys.IMAGE_WRIST: renderer.rgb(self._data, self._handles.wrist_camera),
+            keys.STATE: self.ee_pose().astype(np.float32),
+        }
+
+    def close(self) -> None:
+        if self._policy_view is not None:
+            self._policy_view[2].close()
+            self._policy_view = None
+        super().close()
 
     # ------------------------------------------------------------------------------ motion
     def _run(self, seconds: float) -> None:

@@ -174,7 +174,9 @@ class Pusher:
 
     def act(self, env: CleanEnv) -> np.ndarray:
         obs: dict[str, Any] = (
-            env.observe() if self.needs_images else {keys.STATE: env.ee_pose().astype(np.float32)}
+            env.observe_at(self.policy.image_hw)
+            if self.needs_images
+            else {keys.STATE: env.ee_pose().astype(np.float32)}
         )
         table = env.on_table()
         obs[keys.ENV_STATE] = keys.env_state_vector(env.object_poses()[table])

@@ -90,11 +90,15 @@ def test_ctrl_c_keeps_the_finished_episodes_and_the_same_command_resumes(
     tiny_checkpoint: Path, tmp_path: Path
 ):
     out = tmp_path / "eval"
+    # 24 episodes: on a quiet fast machine the 6 of the smoke suite all finished in the moment
+    # between the first record and the interrupt (the test then saw a complete run).
+    n = 24
+    run = ("n_envs=2", "env.time_limit_s=2.0", f"suite.episodes_per_setting={n // 3}")
     cmd = [
         sys.executable,
         "-c",
         "from upp.cli import eval_main; eval_main()",
-        *_overrides(tiny_checkpoint, "n_envs=2", "env.time_limit_s=2.0"),
+        *_overrides(tiny_checkpoint, *run),
         f"hydra.run.dir={out}",
     ]
     env = {**os.environ, "MUJOCO_GL": "egl", "WANDB_MODE": "offline"}
@@ -112,13 +116,13 @@ def test_ctrl_c_keeps_the_finished_episodes_and_the_same_command_resumes(
     assert "Traceback" not in stderr and "interrupted" in stderr, stderr
     partial = json.loads((out / "eval_smoke.json").read_text())
     kept = len(partial["episodes"])
-    assert not partial["complete"] and 1 <= kept < 6
+    assert not partial["complete"] and 1 <= kept < n
     # The same command on the same directory runs only the missing episodes ...
-    resumed = _run(tiny_checkpoint, out, "n_envs=2", "env.time_limit_s=2.0")
-    assert resumed["complete"] and len(resumed["episodes"]) == 6
-    assert len(records.read_text().splitlines()) == 1 + 6
+    resumed = _run(tiny_checkpoint, out, *run)
+    assert resumed["complete"] and len(resumed["episodes"]) == n
+    assert len(records.read_text().splitlines()) == 1 + n
     # ... to the results an uninterrupted run gives.
-    fresh = _run(tiny_checkpoint, tmp_path / "fresh", "n_envs=2", "env.time_limit_s=2.0")
+    fresh = _run(tiny_checkpoint, tmp_path / "fresh", *run)
     assert _outcomes(resumed) == _outcomes(fresh)
 
 

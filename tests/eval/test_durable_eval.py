@@ -90,10 +90,10 @@ def test_ctrl_c_keeps_the_finished_episodes_and_the_same_command_resumes(
     tiny_checkpoint: Path, tmp_path: Path
 ):
     out = tmp_path / "eval"
-    # 24 episodes: on a quiet fast machine the 6 of the smoke suite all finished in the moment
-    # between the first record and the interrupt (the test then saw a complete run).
+    # 24 episodes of up to 8 s: on a quiet fast machine the 6 short ones of the smoke suite all
+    # finished in the moment between the first record and the interrupt (a complete run).
     n = 24
-    run = ("n_envs=2", "env.time_limit_s=2.0", f"suite.episodes_per_setting={n // 3}")
+    run = ("n_envs=2", "env.time_limit_s=8.0", f"suite.episodes_per_setting={n // 3}")
     cmd = [
         sys.executable,
         "-c",

@@ -76,7 +76,9 @@ def _recorded_run(tmp_path: Path, name: str, extra: list[str]) -> tuple[dict, Pa
     out = tmp_path / name
     cfg = compose_config(
         "train",
-        [*TINY, "data.train_size=32", "optim.scheduler.total_steps=10", *extra],
+        # CSV only: this checks the loop, not the logger (wandb's offline service is exercised once,
+        # in a subprocess with a time bound: test_wandb_offline_run_is_written).
+        [*TINY, "logger=csv", "data.train_size=32", "optim.scheduler.total_steps=10", *extra],
         output_dir=out,
     )
     with open_dict(cfg):

@@ -151,3 +151,87 @@ def test_prompt_points_back_project_onto_the_table_and_vanish_for_the_null_goal(
     assert torch.all(enc.object_features(poses, ee, None)[..., -4:] == 0)
     with pytest.raises(ValueError, match="ee_relative_scale_m"):
         ObjectTokenEncoder(CameraConfig(), goal_relative=True)
+
+
+def _grouping_goal(enc: ObjectTokenEncoder, a: tuple[float, float], b: tuple[float, float]) -> torch.Tensor:
+    """The goal vector (1, 8) of a grouping prompt clicked on table points ``a`` and ``b``."""
+    from upp.prompt import Prompt
+
+    w, h = 320, 240
+    u = enc.project(torch.tensor([a, b])) * torch.tensor([w, h])
+    prompt = Prompt("grouping", tuple(u[0].tolist()), tuple(u[1].tolist()), (w, h))
+    return torch.from_numpy(prompt.goal_vector())[None]
+
+
+def test_prompt_slot_order_puts_the_clicked_blocks_first_whatever_the_env_order():
+    """Four blocks in any env order, a grouping prompt on two of them: the features come out the
+    same (the clicked block, then the other clicked block, then the rest by distance), for both
+    observation steps; the env order gives the same features permuted."""
+    torch.manual_seed(0)
+    poses = [(0.20, -0.20, 0.1), (0.40, 0.20, 0.5), (0.30, 0.00, -0.3), (0.25, 0.10, 1.0)]
+    kwargs = {"ee_relative_scale_m": 0.1, "goal_relative": True, "layout": "flat", "hidden_dim": 16}
+    enc = ObjectTokenEncoder(CameraConfig(), **kwargs, slot_order="prompt")
+    env_order = ObjectTokenEncoder(CameraConfig(), **kwargs)
+    goal = _grouping_goal(enc, poses[2][:2], poses[0][:2])  # block 2 onto block 0
+    ee = torch.zeros(1, 2, keys.STATE_DIM)
+    feats = enc.object_features(env_state(poses), ee, goal)
+    raw = env_order.object_features(env_state(poses), ee, goal)
+    # block 2 (clicked first), block 0 (clicked second), then 3 (0.11 m from block 2), then 1; empty last.
+    torch.testing.assert_close(feats, raw[:, :, [2, 0, 3, 1, 4, 5]])
+    for perm in ([3, 1, 0, 2], [1, 2, 3, 0]):
+        shuffled = enc.object_features(env_state([poses[i] for i in perm]), ee, goal)
+        torch.testing.assert_close(shuffled, feats)
+        torch.testing.assert_close(
+            enc.tokens(env_state([poses[i] for i in perm]), {keys.STATE_RAW: ee}, goal),
+            enc.tokens(env_state(poses), {keys.STATE_RAW: ee}, goal),
+        )
+    # The order is taken at the current (last) step and kept for the earlier one: a slot is one object.
+    moving = env_state(poses)
+    moving[0, 0, 8:10] = torch.tensor([0.21, -0.19])  # block 2 was elsewhere one step before
+    f = enc.object_features(moving, ee, goal)
+    torch.testing.assert_close(f[0, 0, 0, 1:3], (torch.tensor([0.21, -0.19]) - enc.ws_mid) / enc.ws_half)
+    # Without a goal (goal-image conditioning) the env order stays.
+    torch.testing.assert_close(
+        enc.object_features(env_state(poses), ee, None), env_order.object_features(env_state(poses), ee, None)
+    )
+
+
+def test_prompt_slot_order_needs_the_prompt_points_and_a_known_name():
+    with pytest.raises(ValueError, match="slot_order='prompt' needs goal_relative"):
+        ObjectTokenEncoder(CameraConfig(), ee_relative_scale_m=0.1, slot_order="prompt")
+    with pytest.raises(ValueError, match=r"slot_order must be one of \['env', 'prompt'\], got 'nearest'"):
+        ObjectTokenEncoder(CameraConfig(), slot_order="nearest")
+
+
+def test_a_prompt_ordered_policy_exports_and_keeps_its_order_in_torchscript():
+    """The order is computed inside the traced graph (sort / gather), not frozen at the example's: the
+    same blocks in another env order, and another prompt, give the eager encoder's tokens."""
+    torch.manual_seed(0)
+    enc = ObjectTokenEncoder(
+        CameraConfig(),
+        ee_relative_scale_m=0.1,
+        goal_relative=True,
+        layout="flat",
+        hidden_dim=16,
+        slot_order="prompt",
+    ).eval()
+    poses = [(0.20, -0.20, 0.1), (0.40, 0.20, 0.5), (0.30, 0.00, -0.3)]
+    ee = torch.zeros(1, 2, keys.STATE_DIM)
+    goal = _grouping_goal(enc, poses[1][:2], poses[0][:2])
+
+    class Tokens(torch.nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.enc = enc
+
+        def forward(self, state: torch.Tensor, ee_state: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
+            return self.enc.tokens(state, {keys.STATE_RAW: ee_state}, g)
+
+    run = Tokens().eval()
+    with torch.no_grad():
+        traced = torch.jit.trace(run, (env_state(poses), ee, goal), check_trace=False)
+    other = [poses[2], poses[0], poses[1]]
+    goal2 = _grouping_goal(enc, poses[2][:2], poses[1][:2])
+    with torch.no_grad():
+        for state, g in ((env_state(other), goal), (env_state(poses), goal2)):
+            torch.testing.assert_close(traced(state, ee, g), run(state, ee, g))

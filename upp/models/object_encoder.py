@@ -46,6 +46,18 @@ own, which a small CPU-size model learns slowly. The flat layout reads slots in 
 env's object order) and gives up the set structure; the EE and prompt-point offsets carry what the
 per-object comparison did. What was measured for each of these choices: docs/results.md, "What the
 diagnosis found".
+
+``slot_order="prompt"`` (flat layout's companion; default ``"env"``, what every checkpoint before
+2026-12-25 reads) puts the slots in an order the prompt fixes instead of the env's: first the object
+nearest P1 (the block the prompt names), then the object nearest P2 among the rest (grouping's second
+block; for displacement and singulation the object nearest the goal point or along the direction),
+then the others by distance from P1, empty slots last. The order is taken at the window's current
+(last) step and kept for its earlier steps, so a slot is one object across the window. Without it
+the flat MLP must learn, for every slot, "is this the clicked block", from where the prompted block
+sits in an arbitrary order, and the env's order (or a detector's) says nothing about the task. The
+null goal's points are zero (the world origin, off the table), so its rows are ordered by distance
+from there: a function of the poses alone, the prompt not leaking into the unconditional branch.
+Without a goal (goal-image conditioning) the env's order stays.
 """
 
 from __future__ import annotations
@@ -70,6 +82,26 @@ def _field(camera: Mapping[str, object] | object, name: str) -> object:
 
 OBJECT_TOKEN_FEATURES = 7  # without the EE-relative offsets (2 more with ee_relative_scale_m)
 LAYOUTS = ("tokens", "flat")
+SLOT_ORDERS = ("env", "prompt")
+
+
+def prompt_slot_order(xy: Tensor, present: Tensor, p1: Tensor, p2: Tensor) -> Tensor:
+    """Slot permutation (B, N) for poses ``xy`` (B, N, 2) with ``present`` (B, N) in {0, 1} and the
+    prompt points ``p1``, ``p2`` (B, 2): the object nearest P1, then the object nearest P2 among
+    the rest, then the others by distance from P1, empty slots last (their env order kept)."""
+    n = xy.shape[1]
+    far = torch.finfo(xy.dtype).max
+    absent = present < 0.5
+    d1 = torch.linalg.vector_norm(xy - p1[:, None, :], dim=-1).masked_fill(absent, far)
+    d2 = torch.linalg.vector_norm(xy - p2[:, None, :], dim=-1).masked_fill(absent, far)
+    slots = torch.arange(n, device=xy.device)[None, :]  # (1, N); comparisons, not scatter: traceable
+    is_first = slots == d1.argmin(dim=1, keepdim=True)
+    is_second = (slots == d2.masked_fill(is_first, far).argmin(dim=1, keepdim=True)) & ~absent
+    # rank: first 0, second 1, the other present slots 2 + their distance from P1, empty slots last
+    # (by index, which keeps their order); one stable sort of these keys is the order.
+    rest = torch.where(absent, 4.0e6 + slots.to(xy.dtype), 2.0 + d1.clamp(max=1.0e6))
+    key = torch.where(is_first, torch.zeros_like(d1), torch.where(is_second, torch.ones_like(d1), rest))
+    return torch.sort(key, dim=1, stable=True).indices
 
 
 class ObjectTokenEncoder(EnvStateEncoder):
@@ -95,6 +127,8 @@ class ObjectTokenEncoder(EnvStateEncoder):
             True steps along it in pixels, so P2 lies in the clicked direction. False (what
             checkpoints trained before 2026-12-24 read) adds it to the normalized u1 as it is,
             which turns it by the image's aspect ratio (up to 8 degrees at 4:3).
+        slot_order: ``"env"`` (the slots as the env or detector gives them) or ``"prompt"`` (the
+            prompted block first; see the module doc). ``"prompt"`` needs ``goal_relative``.
     """
 
     normalizes_env_state = False  # reads object poses in robot units (the policy leaves them raw)
@@ -111,9 +145,15 @@ class ObjectTokenEncoder(EnvStateEncoder):
         layout: str = "tokens",
         goal_relative: bool = False,
         pixel_direction: bool = False,
+        slot_order: str = "env",
     ) -> None:
         super().__init__()
         self.pixel_direction = bool(pixel_direction)
+        if slot_order not in SLOT_ORDERS:
+            raise ValueError(f"slot_order must be one of {list(SLOT_ORDERS)}, got {slot_order!r}")
+        if slot_order == "prompt" and not goal_relative:
+            raise ValueError("slot_order='prompt' needs goal_relative=True (the prompt points it orders by)")
+        self.slot_order = slot_order
         if goal_relative and ee_relative_scale_m is None:
             raise ValueError("goal_relative=True needs ee_relative_scale_m (the offsets' length scale)")
         self.goal_relative = bool(goal_relative)
@@ -221,6 +261,7 @@ class ObjectTokenEncoder(EnvStateEncoder):
                     f"({keys.STATE_RAW!r}, passed by the policy), got {got}"
                 )
             parts.append(turn(xy - ee_state[:, :, None, :2]) / self.ee_relative_scale_m)
+        order = None
         if self.goal_relative:
             if goal is None:  # no prompt (goal-image conditioning): the null goal's zeros
                 parts.append(torch.zeros_like(xy.repeat(1, 1, 1, 2)))
@@ -228,9 +269,16 @@ class ObjectTokenEncoder(EnvStateEncoder):
                 if goal.shape[0] != b:
                     raise ValueError(f"goal must have {b} rows like the poses, got {tuple(goal.shape)}")
                 valid = (goal[:, 0] < 0.5).to(xy.dtype)[:, None, None, None]
-                for point in self.prompt_points(goal.float()):
+                points = self.prompt_points(goal.float())
+                for point in points:
                     parts.append(turn(point[:, None, None, :] - xy) / self.ee_relative_scale_m * valid)
-        return torch.cat(parts, dim=-1) * present  # empty slots: all zeros
+                if self.slot_order == "prompt":
+                    order = prompt_slot_order(xy[:, -1], present[:, -1, :, 0], *points)
+        feats = torch.cat(parts, dim=-1) * present  # empty slots: all zeros
+        if order is not None:
+            index = order[:, None, :, None].expand(b, t, keys.MAX_OBJECTS, feats.shape[-1])
+            feats = torch.gather(feats, 2, index)
+        return feats
 
     def example_raw_inputs(
         self, batch_size: int, n_obs_steps: int, generator: torch.Generator

@@ -62,3 +62,31 @@ def test_export_names_missing_inputs():
     batch = {k: v for k, v in synthetic_batch(2).items() if k != keys.GOAL_IMAGE}
     with pytest.raises(KeyError, match=keys.GOAL_IMAGE):
         export_policy(policy, batch, torch.randn(2, 16, 7))
+
+
+def test_an_episode_ordered_policy_exports_with_its_start_poses_as_an_input(tmp_path):
+    """slot_order='episode': the episode's first poses are one more input of the exported sampler
+    (after the goal), the loaded file hands them to the controller as an episode key, not a window
+    key, and the exported chunks match the eager policy's."""
+    from upp.export import example_batch
+    from upp.runtime.loading import load_policy_file
+
+    policy = tiny_policy(encoder="objects_episode", image_shape=(48, 64)).eval()  # the env's render size
+    assert policy.episode_keys == (keys.ENV_STATE_START,)
+    batch = example_batch(policy, batch_size=1, seed=0)
+    noise = torch.randn(1, policy.horizon, 7, generator=torch.Generator().manual_seed(0))
+    path = tmp_path / "p.pt"
+    export_policy(policy, batch, noise, path)
+    exported, meta = load_exported(path)
+    assert list(meta["inputs"])[-2:] == [keys.ENV_STATE_START, "noise"]
+    other = example_batch(policy, batch_size=2, seed=1)
+    other[keys.ENV_STATE_START] = other[keys.ENV_STATE_START].flip(0)  # not the window's first step
+    noise2 = torch.randn(2, policy.horizon, 7, generator=torch.Generator().manual_seed(1))
+    check_parity(policy, exported, other, noise2)
+    names = [n for n in meta["inputs"] if n != "noise"]
+    flipped = exported(*(other[n] for n in names), noise2)
+    other[keys.ENV_STATE_START] = other[keys.ENV_STATE_START].flip(0)
+    assert not torch.allclose(flipped, exported(*(other[n] for n in names), noise2))  # it reads them
+    loaded = load_policy_file(path)
+    assert loaded.episode_keys == (keys.ENV_STATE_START,)
+    assert keys.ENV_STATE_START not in loaded.observation_keys

@@ -302,3 +302,17 @@ def test_chunk_sampling_has_no_host_synchronisation_on_cuda():
     finally:
         torch.cuda.set_sync_debug_mode("default")
     assert out.shape == (2, 16, 7)
+
+
+def test_an_episode_ordered_policy_needs_the_start_poses_and_select_action_keeps_them():
+    policy = tiny_policy(encoder="objects_episode").eval()
+    batch = synthetic_batch(2)
+    with pytest.raises(KeyError, match=r"batch is missing \['observation.environment_state.start'\]"):
+        policy.predict_chunk(batch)
+    batch[keys.ENV_STATE_START] = batch[keys.ENV_STATE][:, 0]
+    assert policy.predict_chunk(batch).shape == (2, policy.horizon, 7)
+    loss, _ = policy.train()(batch)
+    assert torch.isfinite(loss)
+    policy.eval().reset()
+    obs = {k: batch[k][:, -1] for k in policy.observation_keys} | {keys.GOAL: batch[keys.GOAL]}
+    assert policy.select_action(obs).shape == (2, 7)  # the controller took the start from obs

@@ -49,6 +49,13 @@ STATE_RAW = "observation.state.raw"
 # Internal batch key: the task frame of each row's prompt (B, 4) [origin_x_m, origin_y_m, cos phi,
 # sin phi], set by the policy with ``action_frame="task"`` (``upp.models.task_frame``).
 TASK_FRAME = "task_frame"
+# Per-episode batch key (B, ENV_STATE_DIM): the ENV_STATE of the episode's first frame, for encoders
+# that fix an object order at the episode's start (``ObjectTokenEncoder(slot_order="episode")``).
+# Datasets need not store it: the window dataset takes it from each episode's first row, the
+# receding-horizon controller from the first observation after a reset.
+ENV_STATE_START = "observation.environment_state.start"
+EPISODE_START_SOURCES = {ENV_STATE_START: ENV_STATE}
+"""Each per-episode start key -> the per-step key whose first value it holds."""
 POSITION_DIMS = 3  # x, y, z lead STATE and ACTION
 
 STATE_DIM = 7

@@ -171,9 +171,16 @@ class Policy(nn.Module):
         return tuple(self.goal_encoder.input_keys)
 
     @property
+    def episode_keys(self) -> tuple[str, ...]:
+        """Per-episode entries (B, ...) the encoder reads besides the window, each the first value of
+        a per-step key (``keys.EPISODE_START_SOURCES``; the controller keeps them from the first
+        observation after a reset)."""
+        return tuple(self.encoder.episode_keys)
+
+    @property
     def required_keys(self) -> tuple[str, ...]:
         """Batch keys ``forward`` needs (``ACTION_IS_PAD`` is optional)."""
-        return (*self.observation_keys, *self.goal_keys, keys.ACTION)
+        return (*self.observation_keys, *self.goal_keys, *self.episode_keys, keys.ACTION)
 
     @property
     def uses_guidance(self) -> bool:
@@ -232,7 +239,9 @@ class Policy(nn.Module):
         return self.normalizer(keys.STATE).center.device
 
     def _check_batch(self, batch: Mapping[str, Tensor], training: bool) -> int:
-        needed = self.required_keys if training else (*self.observation_keys, *self.goal_keys)
+        needed = (
+            self.required_keys if training else (*self.observation_keys, *self.goal_keys, *self.episode_keys)
+        )
         missing = [k for k in needed if k not in batch]
         if missing:
             raise KeyError(
@@ -244,6 +253,8 @@ class Policy(nn.Module):
         expect: dict[str, tuple[int | None, ...]] = {keys.STATE: (b, t, keys.STATE_DIM)}
         for k in self.encoder.input_keys:
             expect[k] = (b, t, 3, None, None) if k != keys.ENV_STATE else (b, t, keys.ENV_STATE_DIM)
+        for k in self.episode_keys:
+            expect[k] = (b, keys.ENV_STATE_DIM)
         if keys.GOAL in self.goal_keys:
             expect[keys.GOAL] = (b, None)
         if keys.GOAL_IMAGE in self.goal_keys:
@@ -275,7 +286,13 @@ class Policy(nn.Module):
     def _prepare(self, batch: Mapping[str, Tensor]) -> dict[str, Tensor]:
         """A new batch on the policy's device, cropped, with normalized low-dim inputs (no mutation)."""
         device = self._device()
-        wanted = (*self.observation_keys, *self.goal_keys, keys.ACTION, keys.ACTION_IS_PAD)
+        wanted = (
+            *self.observation_keys,
+            *self.goal_keys,
+            *self.episode_keys,
+            keys.ACTION,
+            keys.ACTION_IS_PAD,
+        )
         out = {k: batch[k].to(device, non_blocking=True) for k in wanted if k in batch}
         if self.action_frame == "relative" and keys.ACTION in out:
             out[keys.ACTION] = relative_to_state(out[keys.ACTION].float(), out[keys.STATE][:, -1].float())
@@ -416,6 +433,7 @@ class Policy(nn.Module):
                 self.n_action_steps,
                 self.horizon,
                 self.observation_keys,
+                episode_keys=self.episode_keys,
             )
             for s in range(b):
                 self._controller.reset(s, {})

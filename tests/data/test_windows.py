@@ -52,6 +52,7 @@ def test_windows_pad_by_repeating_the_edge_frames(dataset, episodes, tmp_path):
             act_t = np.arange(t, t + T_PRED)
             np.testing.assert_array_equal(s[keys.STATE].numpy(), ep.data[keys.STATE][obs_t])
             np.testing.assert_array_equal(s[keys.ENV_STATE].numpy(), ep.data[keys.ENV_STATE][obs_t])
+            np.testing.assert_array_equal(s[keys.ENV_STATE_START].numpy(), ep.data[keys.ENV_STATE][0])
             np.testing.assert_array_equal(
                 s[keys.ACTION].numpy(), ep.data[keys.ACTION][np.minimum(act_t, n - 1)]
             )
@@ -75,6 +76,7 @@ def test_batches_have_the_keys_and_shapes_of_upp_keys(dataset, tmp_path):
         keys.IMAGE_WRIST: ((6, T_OBS, 3, h, w), torch.uint8),
         keys.STATE: ((6, T_OBS, 7), torch.float32),
         keys.ENV_STATE: ((6, T_OBS, keys.ENV_STATE_DIM), torch.float32),
+        keys.ENV_STATE_START: ((6, keys.ENV_STATE_DIM), torch.float32),
         keys.GOAL: ((6, 8), torch.float32),
         keys.GOAL_IMAGE: ((6, 3, h, w), torch.uint8),
         keys.ACTION: ((6, T_PRED, 7), torch.float32),

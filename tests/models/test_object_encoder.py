@@ -199,7 +199,9 @@ def test_prompt_slot_order_puts_the_clicked_blocks_first_whatever_the_env_order(
 def test_prompt_slot_order_needs_the_prompt_points_and_a_known_name():
     with pytest.raises(ValueError, match="slot_order='prompt' needs goal_relative"):
         ObjectTokenEncoder(CameraConfig(), ee_relative_scale_m=0.1, slot_order="prompt")
-    with pytest.raises(ValueError, match=r"slot_order must be one of \['env', 'prompt'\], got 'nearest'"):
+    with pytest.raises(
+        ValueError, match=r"slot_order must be one of \['env', 'prompt', 'episode'\], got 'nearest'"
+    ):
         ObjectTokenEncoder(CameraConfig(), slot_order="nearest")
 
 
@@ -235,3 +237,45 @@ def test_a_prompt_ordered_policy_exports_and_keeps_its_order_in_torchscript():
     with torch.no_grad():
         for state, g in ((env_state(other), goal), (env_state(poses), goal2)):
             torch.testing.assert_close(traced(state, ee, g), run(state, ee, g))
+
+
+def test_episode_slot_order_keeps_the_first_frames_order_while_the_blocks_move():
+    """Singulation pushes the clicked block away from its neighbour: by the current step the
+    neighbour is the block nearest P1, so "prompt" order swaps the slots; "episode" order, fixed at
+    the episode's first frame, keeps the clicked block in slot 0."""
+    from upp.prompt import Prompt
+
+    kwargs = {"ee_relative_scale_m": 0.1, "goal_relative": True, "layout": "flat", "hidden_dim": 16}
+    episode = ObjectTokenEncoder(CameraConfig(), **kwargs, slot_order="episode")
+    current = ObjectTokenEncoder(CameraConfig(), **kwargs, slot_order="prompt")
+    start = [(0.25, 0.05, 0.0), (0.30, 0.00, 0.0), (0.40, 0.20, 0.0)]  # block 1 is clicked
+    u1 = episode.project(torch.tensor([start[1][:2]]))[0] * torch.tensor([320, 240])
+    goal = torch.from_numpy(
+        Prompt("singulation", tuple(u1.tolist()), (u1[0].item() + 50, u1[1].item()), (320, 240)).goal_vector()
+    )[None]
+    now = [start[0], (0.30, -0.12, 0.0), start[2]]  # block 1 pushed 12 cm away, block 0 nearest P1
+    ee = torch.zeros(1, 2, keys.STATE_DIM)
+    first = env_state(start)[:, 0]
+    f_ep = episode.object_features(env_state(now), ee, goal, start_state=first)
+    f_now = current.object_features(env_state(now), ee, goal)
+    xy = lambda f: f[0, -1, 0, 1:3] * episode.ws_half + episode.ws_mid  # noqa: E731 slot 0's position
+    torch.testing.assert_close(xy(f_ep), torch.tensor([0.30, -0.12]))
+    torch.testing.assert_close(xy(f_now), torch.tensor([0.25, 0.05]))
+    assert episode.episode_keys == (keys.ENV_STATE_START,) and current.episode_keys == ()
+    with pytest.raises(
+        ValueError, match=r"slot_order='episode' needs 'observation.environment_state.start' \(1, 24\)"
+    ):
+        episode.object_features(env_state(now), ee, goal)
+
+
+def test_a_detector_refuses_episode_order():
+    from upp.models.detected_encoder import DetectedObjectEncoder
+
+    with pytest.raises(ValueError, match="a detector's slots have none"):
+        DetectedObjectEncoder(
+            camera=CameraConfig(),
+            ee_relative_scale_m=0.1,
+            goal_relative=True,
+            layout="flat",
+            slot_order="episode",
+        )

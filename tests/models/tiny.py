@@ -60,6 +60,15 @@ def tiny_policy(
             layout="flat",
             goal_relative=True,
         ),
+        "objects_episode": lambda: ObjectTokenEncoder(
+            CameraConfig(),
+            hidden_dim=32,
+            out_dim=16,
+            ee_relative_scale_m=0.1,
+            layout="flat",
+            goal_relative=True,
+            slot_order="episode",
+        ),
     }
     enc = encoders[encoder]()
     obj = FlowMatching() if objective == "flow_matching" else Diffusion(sampler="ddim")

@@ -193,3 +193,41 @@ def test_candidates_must_be_a_positive_integer():
     for bad in (0, -1, 2.5, True):
         with pytest.raises(ValueError, match="candidates"):
             RecedingHorizonController(Modes(), 1, 1, 2, 6, (keys.STATE,), candidates=bad)
+
+
+def test_episode_keys_hold_the_first_observation_until_the_next_reset():
+    """``episode_keys``: every batch of an episode carries its first ENV_STATE, whatever the
+    window holds now; a reset takes the next episode's first one; slots keep their own."""
+    rec = Recorder()
+    obs_keys = (keys.ENV_STATE, keys.STATE)
+    agent = RecedingHorizonController(rec, 2, 2, 2, 5, obs_keys, episode_keys=(keys.ENV_STATE_START,))
+
+    def obs(tick: int) -> dict[str, torch.Tensor]:
+        o = _obs(2, tick)
+        env = torch.zeros(2, keys.ENV_STATE_DIM)
+        env[:, 0] = tick
+        env[:, 1] = torch.arange(2)
+        return {keys.ENV_STATE: env, keys.STATE: o[keys.STATE]}
+
+    for s in range(2):
+        agent.reset(s, _goal(np.zeros(8, dtype=np.float32)))
+    for t in range(5):
+        agent.act(obs(t))
+    starts = [c[keys.ENV_STATE_START] for c in rec.calls]  # chunks at ticks 0, 2, 4
+    assert len(starts) == 3 and all(s.shape == (2, keys.ENV_STATE_DIM) for s in starts)
+    assert all(float(s[:, 0].abs().max()) == 0 for s in starts)  # tick 0's poses, not the window's
+    assert rec.calls[-1][keys.ENV_STATE][0, -1, 0] == 4
+    agent.reset(1, _goal(np.zeros(8, dtype=np.float32)))
+    agent.act(obs(5))  # slot 1's new episode starts at tick 5; slot 0 has a queued action
+    torch.testing.assert_close(rec.calls[-1][keys.ENV_STATE_START][:, :2], torch.tensor([[5.0, 1.0]]))
+    agent.act(obs(6))  # slot 0 predicts (its queue ran out): still its tick-0 start
+    torch.testing.assert_close(rec.calls[-1][keys.ENV_STATE_START][:, :2], torch.tensor([[0.0, 0.0]]))
+    agent.act(obs(7))  # slot 1 again: its tick-5 start
+    torch.testing.assert_close(rec.calls[-1][keys.ENV_STATE_START][:, :2], torch.tensor([[5.0, 1.0]]))
+
+
+def test_unknown_episode_keys_are_refused():
+    with pytest.raises(ValueError, match=r"episode key 'observation\.goal\.start' must be one of"):
+        RecedingHorizonController(Recorder(), 1, 2, 2, 5, OBS_KEYS, episode_keys=("observation.goal.start",))
+    with pytest.raises(ValueError, match="per-step source among the observation keys"):
+        RecedingHorizonController(Recorder(), 1, 2, 2, 5, OBS_KEYS, episode_keys=(keys.ENV_STATE_START,))

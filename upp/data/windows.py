@@ -309,6 +309,7 @@ class WindowDataset(Dataset):
         out[keys.STATE] = torch.from_numpy(self.arrays[keys.STATE][obs_rows])  # (B, T_obs, 7)
         if keys.ENV_STATE in self.arrays:
             out[keys.ENV_STATE] = torch.from_numpy(self.arrays[keys.ENV_STATE][obs_rows])  # (B, T_obs, E)
+            out[keys.ENV_STATE_START] = torch.from_numpy(self.arrays[keys.ENV_STATE][start])  # (B, E)
         if self.table.goals is not None:
             out[keys.GOAL] = torch.from_numpy(self.table.goals[ep])  # (B, 8)
         out[keys.ACTION] = torch.from_numpy(self.arrays[keys.ACTION][act_rows])  # (B, T_pred, 7)

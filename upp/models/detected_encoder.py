@@ -42,6 +42,11 @@ class DetectedObjectEncoder(ObjectTokenEncoder):
         **kwargs: Any,
     ) -> None:
         super().__init__(**kwargs)
+        if self.slot_order == "episode":
+            raise ValueError(
+                "slot_order='episode' keeps the env's object identities over an episode; a detector's "
+                "slots have none (they come in score order each frame): use 'prompt' or 'env'"
+            )
         self.detector = BlockDetector(**dict(detector or {}))
         if self.detector.max_objects > keys.MAX_OBJECTS:
             raise ValueError(

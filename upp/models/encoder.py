@@ -35,6 +35,12 @@ class PerceptionEncoder(nn.Module):
         raise NotImplementedError
 
     @property
+    def episode_keys(self) -> tuple[str, ...]:
+        """Per-episode batch keys ``forward`` also reads, each ``(B, ...)`` and fixed over an episode
+        (``keys.EPISODE_START_SOURCES``: the first value of a per-step key); none by default."""
+        return ()
+
+    @property
     def out_dim(self) -> int:
         """Feature size per step (per token for token layouts)."""
         raise NotImplementedError

@@ -47,17 +47,26 @@ env's object order) and gives up the set structure; the EE and prompt-point offs
 per-object comparison did. What was measured for each of these choices: docs/results.md, "What the
 diagnosis found".
 
-``slot_order="prompt"`` (flat layout's companion; default ``"env"``, what every checkpoint before
+``slot_order`` (flat layout's companion; default ``"env"``, what every checkpoint before
 2026-12-25 reads) puts the slots in an order the prompt fixes instead of the env's: first the object
 nearest P1 (the block the prompt names), then the object nearest P2 among the rest (grouping's second
 block; for displacement and singulation the object nearest the goal point or along the direction),
-then the others by distance from P1, empty slots last. The order is taken at the window's current
-(last) step and kept for its earlier steps, so a slot is one object across the window. Without it
-the flat MLP must learn, for every slot, "is this the clicked block", from where the prompted block
-sits in an arbitrary order, and the env's order (or a detector's) says nothing about the task. The
-null goal's points are zero (the world origin, off the table), so its rows are ordered by distance
-from there: a function of the poses alone, the prompt not leaking into the unconditional branch.
-Without a goal (goal-image conditioning) the env's order stays.
+then the others by distance from P1, empty slots last. Without it the flat MLP must learn, for every
+slot, "is this the clicked block", from where the prompted block sits in an arbitrary order, and the
+env's order (or a detector's) says nothing about the task.
+
+- ``"prompt"``: the order of the window's current (last) step, kept for its earlier steps. Stateless,
+  but the pushed block leaves P1: in the x6 expert data another block becomes the nearest to P1
+  during 15 % of displacement, 29 % of grouping and 94 % of singulation episodes, and the slots swap.
+- ``"episode"``: the order of the episode's first frame (``keys.ENV_STATE_START``: the window
+  dataset gives each episode's first row, the controller the first observation after a reset), kept
+  by the env's object identity (its slot index) for the whole episode. Needs an env whose slots keep
+  their objects (the simulator's poses; a detector's slots do not, :class:`DetectedObjectEncoder`
+  refuses it).
+
+The null goal's points are zero (the world origin, off the table), so its rows are ordered by
+distance from there: a function of the poses alone, the prompt not leaking into the unconditional
+branch. Without a goal (goal-image conditioning) the env's order stays.
 """
 
 from __future__ import annotations
@@ -82,7 +91,7 @@ def _field(camera: Mapping[str, object] | object, name: str) -> object:
 
 OBJECT_TOKEN_FEATURES = 7  # without the EE-relative offsets (2 more with ee_relative_scale_m)
 LAYOUTS = ("tokens", "flat")
-SLOT_ORDERS = ("env", "prompt")
+SLOT_ORDERS = ("env", "prompt", "episode")
 
 
 def prompt_slot_order(xy: Tensor, present: Tensor, p1: Tensor, p2: Tensor) -> Tensor:
@@ -127,8 +136,9 @@ class ObjectTokenEncoder(EnvStateEncoder):
             True steps along it in pixels, so P2 lies in the clicked direction. False (what
             checkpoints trained before 2026-12-24 read) adds it to the normalized u1 as it is,
             which turns it by the image's aspect ratio (up to 8 degrees at 4:3).
-        slot_order: ``"env"`` (the slots as the env or detector gives them) or ``"prompt"`` (the
-            prompted block first; see the module doc). ``"prompt"`` needs ``goal_relative``.
+        slot_order: ``"env"`` (the slots as the env or detector gives them), ``"prompt"`` or
+            ``"episode"`` (the prompted block first, ordered at the window's current step or at the
+            episode's first frame; see the module doc). Both need ``goal_relative``.
     """
 
     normalizes_env_state = False  # reads object poses in robot units (the policy leaves them raw)
@@ -151,8 +161,10 @@ class ObjectTokenEncoder(EnvStateEncoder):
         self.pixel_direction = bool(pixel_direction)
         if slot_order not in SLOT_ORDERS:
             raise ValueError(f"slot_order must be one of {list(SLOT_ORDERS)}, got {slot_order!r}")
-        if slot_order == "prompt" and not goal_relative:
-            raise ValueError("slot_order='prompt' needs goal_relative=True (the prompt points it orders by)")
+        if slot_order != "env" and not goal_relative:
+            raise ValueError(
+                f"slot_order={slot_order!r} needs goal_relative=True (the prompt points it orders by)"
+            )
         self.slot_order = slot_order
         if goal_relative and ee_relative_scale_m is None:
             raise ValueError("goal_relative=True needs ee_relative_scale_m (the offsets' length scale)")
@@ -202,6 +214,11 @@ class ObjectTokenEncoder(EnvStateEncoder):
         return self.goal_relative
 
     @property
+    def episode_keys(self) -> tuple[str, ...]:
+        """Per-episode batch entries ``forward`` reads besides the window (``keys.EPISODE_START_SOURCES``)."""
+        return (keys.ENV_STATE_START,) if self.slot_order == "episode" else ()
+
+    @property
     def tokens_per_step(self) -> int:
         return keys.MAX_OBJECTS if self.layout == "tokens" else 1
 
@@ -235,9 +252,11 @@ class ObjectTokenEncoder(EnvStateEncoder):
         ee_state: Tensor | None = None,
         goal: Tensor | None = None,
         frame: Tensor | None = None,
+        start_state: Tensor | None = None,
     ) -> Tensor:
         """(B, T, MAX_OBJECTS * 4) poses in robot units [+ EE state (B, T, 7) in robot units]
-        [+ goal vector (B, 8)] [+ task frames (B, 4)] -> (B, T, MAX_OBJECTS, num_features) features."""
+        [+ goal vector (B, 8)] [+ task frames (B, 4)] [+ the episode's first poses (B, MAX_OBJECTS * 4),
+        ``slot_order="episode"``] -> (B, T, MAX_OBJECTS, num_features) features."""
         b, t, d = env_state.shape
         if d != keys.ENV_STATE_DIM:
             raise ValueError(f"{keys.ENV_STATE!r} must have {keys.ENV_STATE_DIM} features, got {d}")
@@ -274,6 +293,15 @@ class ObjectTokenEncoder(EnvStateEncoder):
                     parts.append(turn(point[:, None, None, :] - xy) / self.ee_relative_scale_m * valid)
                 if self.slot_order == "prompt":
                     order = prompt_slot_order(xy[:, -1], present[:, -1, :, 0], *points)
+                elif self.slot_order == "episode":
+                    if start_state is None or tuple(start_state.shape) != (b, keys.ENV_STATE_DIM):
+                        got = None if start_state is None else tuple(start_state.shape)
+                        raise ValueError(
+                            f"slot_order='episode' needs {keys.ENV_STATE_START!r} ({b}, {keys.ENV_STATE_DIM}) "
+                            f"(the episode's first poses), got {got}"
+                        )
+                    first = start_state.float().reshape(b, keys.MAX_OBJECTS, keys.OBJECT_FEATURES)
+                    order = prompt_slot_order(first[..., :2], first[..., 3], *points)
         feats = torch.cat(parts, dim=-1) * present  # empty slots: all zeros
         if order is not None:
             index = order[:, None, :, None].expand(b, t, keys.MAX_OBJECTS, feats.shape[-1])
@@ -300,7 +328,8 @@ class ObjectTokenEncoder(EnvStateEncoder):
         """Tokens of the poses ``env_state`` (B, T, MAX_OBJECTS * 4) in robot units, with the raw EE
         state from ``batch`` where the features need it."""
         ee = batch.get(keys.STATE_RAW) if self.reads_raw_state else None
-        feats = self.object_features(env_state, ee, goal, batch.get(keys.TASK_FRAME))  # (B, T, N, F)
+        start = batch.get(keys.ENV_STATE_START) if self.slot_order == "episode" else None
+        feats = self.object_features(env_state, ee, goal, batch.get(keys.TASK_FRAME), start)  # (B, T, N, F)
         if self.layout == "flat":
             return self.mlp(feats.flatten(2))  # (B, T, out_dim)
         return self.mlp(feats)  # (B, T, N, out_dim)

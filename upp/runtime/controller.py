@@ -60,6 +60,9 @@ class RecedingHorizonController:
             for model-level use such as ``Policy.select_action``; every path to an env or a robot
             passes one).
         candidates: chunks drawn per prediction, the most coherent one kept (module doc; 1: off).
+        episode_keys: per-episode entries the policy reads (``Policy.episode_keys``): each slot
+            keeps its first observation's value of the source key (``keys.EPISODE_START_SOURCES``)
+            until its next reset and adds it to every batch it predicts from.
     """
 
     def __init__(
@@ -73,8 +76,17 @@ class RecedingHorizonController:
         device: torch.device | str = "cpu",
         guard: GuardConfig | None = None,
         candidates: int = 1,
+        episode_keys: Sequence[str] = (),
     ) -> None:
         self.candidates = validate.integer("candidates", candidates, 1)
+        for k in episode_keys:
+            source = keys.EPISODE_START_SOURCES.get(k)
+            if source is None or source not in observation_keys:
+                raise ValueError(
+                    f"episode key {k!r} must be one of {sorted(keys.EPISODE_START_SOURCES)} with its "
+                    f"per-step source among the observation keys {list(observation_keys)}"
+                )
+        self.episode_keys = tuple(episode_keys)
         if n_slots <= 0 or n_obs_steps <= 0 or n_action_steps <= 0:
             raise ValueError(
                 f"n_slots, n_obs_steps, n_action_steps must be positive, got {n_slots}, {n_obs_steps}, {n_action_steps}"
@@ -92,12 +104,14 @@ class RecedingHorizonController:
         self._goal: list[dict[str, Tensor]] = [{} for _ in range(n_slots)]
         self._noise: list[torch.Generator | None] = [None] * n_slots
         self._last: list[Tensor | None] = [None] * n_slots  # each slot's previous chunk (coherence)
+        self._start: list[dict[str, Tensor]] = [{} for _ in range(n_slots)]  # the episode's first values
 
     def reset(self, slot: int, goal: Mapping[str, Tensor], noise_seed: int | None = None) -> None:
         """Start a new episode in ``slot`` with its goal entries (policy layout, no batch dim)."""
         self._history[slot].clear()
         self._queue[slot].clear()
         self._last[slot] = None
+        self._start[slot] = {}
         self._goal[slot] = dict(goal)
         self._noise[slot] = None if noise_seed is None else torch.Generator().manual_seed(int(noise_seed))
         if self.guards is not None:
@@ -162,6 +176,8 @@ class RecedingHorizonController:
         }  # images (B, T_obs, 3, H, W) uint8, state (B, T_obs, 7)
         for k in self._goal[slots[0]]:
             batch[k] = torch.stack([self._goal[s][k] for s in slots]).to(self.device)
+        for k in self.episode_keys:  # (B, ...) each slot's value at its episode's first observation
+            batch[k] = torch.stack([self._start[s][k] for s in slots]).to(self.device)
         return batch
 
     @torch.no_grad()
@@ -181,6 +197,8 @@ class RecedingHorizonController:
         for s in slots:
             frame = {k: obs[k][s] for k in self.observation_keys}
             history = self._history[s]
+            if not history:  # the episode's first observation
+                self._start[s] = {k: frame[keys.EPISODE_START_SOURCES[k]] for k in self.episode_keys}
             history.extend([frame] * (self.n_obs_steps if not history else 1))
         need = [s for s in slots if not self._queue[s]]
         if need:

@@ -38,6 +38,8 @@ class LoadedPolicy:
     goal_keys: tuple[str, ...]
     candidates: int = 1
     """Chunks drawn per prediction, the most coherent kept (``RecedingHorizonController``; 1: off)."""
+    episode_keys: tuple[str, ...] = ()
+    """Per-episode entries the policy reads (``Policy.episode_keys``; the controller keeps them)."""
 
     @classmethod
     def from_policy(
@@ -54,6 +56,7 @@ class LoadedPolicy:
             describe=policy.describe() if describe is None else describe,
             observation_keys=tuple(policy.observation_keys),
             goal_keys=tuple(policy.goal_keys),
+            episode_keys=tuple(policy.episode_keys),
         )
 
     def controller(
@@ -70,6 +73,7 @@ class LoadedPolicy:
             device,
             guard,
             self.candidates,
+            self.episode_keys,
         )
 
 
@@ -140,6 +144,7 @@ def _load(
         raise ValueError(f"{str(path)!r} records no image_shape; re-export it with this version of upp")
     names = [n for n in meta["inputs"] if n != "noise"]
     goal_keys = tuple(n for n in names if n in (keys.GOAL, keys.GOAL_IMAGE))
+    episode_keys = tuple(n for n in names if n in keys.EPISODE_START_SOURCES)
     loaded = LoadedPolicy(
         chunk_fn=exported_chunk_fn(module, meta),
         conditioning=meta["conditioning"],
@@ -148,8 +153,9 @@ def _load(
         horizon=int(meta["output"]["shape"][1]),
         image_hw=tuple(int(v) for v in meta["image_shape"]),
         describe={**meta, "file_sha256": sha256, **source},
-        observation_keys=tuple(n for n in names if n not in goal_keys),
+        observation_keys=tuple(n for n in names if n not in (*goal_keys, *episode_keys)),
         goal_keys=goal_keys,
+        episode_keys=episode_keys,
     )
     return with_t_exec(loaded, n_action_steps)
 

@@ -2,8 +2,16 @@
 
 from __future__ import annotations
 
+import signal
 import time
 from pathlib import Path
+
+
+def default_sigint() -> None:
+    """``preexec_fn`` that gives the child the default SIGINT disposition: a test runner started in
+    the background by a non-interactive shell (``nohup ... &``) ignores SIGINT, its children inherit
+    that, and Python then installs no KeyboardInterrupt handler, so a test's Ctrl-C would be lost."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def alive(pid: int) -> bool:

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from tests.hydra_utils import compose_config
+from tests.proc_utils import default_sigint
 from upp.eval.run import evaluate
 
 
@@ -102,7 +103,9 @@ def test_ctrl_c_keeps_the_finished_episodes_and_the_same_command_resumes(
         f"hydra.run.dir={out}",
     ]
     env = {**os.environ, "MUJOCO_GL": "egl", "WANDB_MODE": "offline"}
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, preexec_fn=default_sigint
+    )
     records = out / "episodes_smoke.jsonl"
     deadline = time.monotonic() + 180
     while time.monotonic() < deadline and proc.poll() is None:

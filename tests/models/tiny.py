@@ -36,6 +36,18 @@ def single_thread() -> Iterator[None]:
     torch.set_num_threads(before)
 
 
+def _flat_objects(**extra) -> ObjectTokenEncoder:
+    """The cpu preset's object encoder (flat, EE and prompt-point offsets), tiny."""
+    kwargs = {
+        "hidden_dim": 32,
+        "out_dim": 16,
+        "ee_relative_scale_m": 0.1,
+        "layout": "flat",
+        "goal_relative": True,
+    }
+    return ObjectTokenEncoder(CameraConfig(), **kwargs, **extra)
+
+
 def tiny_policy(
     conditioning: str = "prompt",
     objective: str = "flow_matching",
@@ -52,23 +64,8 @@ def tiny_policy(
         "objects": lambda: ObjectTokenEncoder(
             CameraConfig(), hidden_dim=32, out_dim=16, ee_relative_scale_m=0.1
         ),
-        "objects_flat": lambda: ObjectTokenEncoder(
-            CameraConfig(),
-            hidden_dim=32,
-            out_dim=16,
-            ee_relative_scale_m=0.1,
-            layout="flat",
-            goal_relative=True,
-        ),
-        "objects_episode": lambda: ObjectTokenEncoder(
-            CameraConfig(),
-            hidden_dim=32,
-            out_dim=16,
-            ee_relative_scale_m=0.1,
-            layout="flat",
-            goal_relative=True,
-            slot_order="episode",
-        ),
+        "objects_flat": lambda: _flat_objects(),
+        "objects_episode": lambda: _flat_objects(slot_order="episode"),
     }
     enc = encoders[encoder]()
     obj = FlowMatching() if objective == "flow_matching" else Diffusion(sampler="ddim")

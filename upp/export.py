@@ -51,11 +51,7 @@ class ChunkSampler(nn.Module):
     def __init__(self, policy: Policy) -> None:
         super().__init__()
         self.policy = policy
-        self.input_names: tuple[str, ...] = (
-            *policy.observation_keys,
-            *policy.goal_keys,
-            *policy.episode_keys,
-        )
+        self.input_names: tuple[str, ...] = policy.input_keys
 
     def forward(self, *inputs: Tensor) -> Tensor:
         if len(inputs) != len(self.input_names) + 1:
@@ -95,7 +91,7 @@ def export_policy(
 
 
 def export_metadata(policy: Policy, example: Sequence[Tensor]) -> dict[str, Any]:
-    names = (*policy.observation_keys, *policy.goal_keys, *policy.episode_keys, "noise")
+    names = (*policy.input_keys, "noise")
     return {
         "inputs": {
             n: {"shape": list(x.shape), "dtype": str(x.dtype)} for n, x in zip(names, example, strict=True)
@@ -167,7 +163,7 @@ def example_batch(policy: Policy, batch_size: int = 1, seed: int = 0) -> dict[st
     g = torch.Generator().manual_seed(seed)
     b, t = batch_size, policy.n_obs_steps
     out: dict[str, Tensor] = policy.encoder.example_raw_inputs(b, t, g)  # inputs it reads in robot units
-    for k in (*policy.observation_keys, *policy.goal_keys, *policy.episode_keys):
+    for k in policy.input_keys:
         if k in out:
             continue
         elif k in keys.EPISODE_START_SOURCES:  # the window's first step stands for the episode's

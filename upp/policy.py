@@ -178,9 +178,15 @@ class Policy(nn.Module):
         return tuple(self.encoder.episode_keys)
 
     @property
+    def input_keys(self) -> tuple[str, ...]:
+        """Batch keys ``predict_chunk`` reads, in the exported sampler's input order: the window's,
+        the goal's, the episode's."""
+        return (*self.observation_keys, *self.goal_keys, *self.episode_keys)
+
+    @property
     def required_keys(self) -> tuple[str, ...]:
         """Batch keys ``forward`` needs (``ACTION_IS_PAD`` is optional)."""
-        return (*self.observation_keys, *self.goal_keys, *self.episode_keys, keys.ACTION)
+        return (*self.input_keys, keys.ACTION)
 
     @property
     def uses_guidance(self) -> bool:
@@ -239,9 +245,7 @@ class Policy(nn.Module):
         return self.normalizer(keys.STATE).center.device
 
     def _check_batch(self, batch: Mapping[str, Tensor], training: bool) -> int:
-        needed = (
-            self.required_keys if training else (*self.observation_keys, *self.goal_keys, *self.episode_keys)
-        )
+        needed = self.required_keys if training else self.input_keys
         missing = [k for k in needed if k not in batch]
         if missing:
             raise KeyError(
@@ -286,13 +290,7 @@ class Policy(nn.Module):
     def _prepare(self, batch: Mapping[str, Tensor]) -> dict[str, Tensor]:
         """A new batch on the policy's device, cropped, with normalized low-dim inputs (no mutation)."""
         device = self._device()
-        wanted = (
-            *self.observation_keys,
-            *self.goal_keys,
-            *self.episode_keys,
-            keys.ACTION,
-            keys.ACTION_IS_PAD,
-        )
+        wanted = (*self.required_keys, keys.ACTION_IS_PAD)
         out = {k: batch[k].to(device, non_blocking=True) for k in wanted if k in batch}
         if self.action_frame == "relative" and keys.ACTION in out:
             out[keys.ACTION] = relative_to_state(out[keys.ACTION].float(), out[keys.STATE][:, -1].float())

@@ -18,5 +18,6 @@ goal_relative: true
 # checkpoints trained before 2026-12-24, which turn it by the image's aspect ratio).
 pixel_direction: true
 # Slots in the env's order ("env") or the prompted block first, then the object nearest P2, then the
-# rest by distance from P1 ("prompt"; upp.models.object_encoder). Checkpoints without the key read "env".
+# rest by distance from P1, ordered at the window's current step ("prompt") or at the episode's first
+# frame ("episode"; upp.models.object_encoder). Checkpoints without the key read "env".
 slot_order: env
